@@ -1,0 +1,14 @@
+# Host-side watchdogs and the stop behaviour of the supervisor (IEC 60204-1 stop categories).
+max_missed_samples: 2          # consecutive missing/late/stale/corrupt feedback bridged; one more = cat. 0
+heartbeat_timeout_periods: 3   # node heartbeat timeout, in heartbeat periods (DBC GenMsgCycleTime)
+stall_timeout_periods: 3       # stall watchdog: control thread not fed for this many periods
+max_consecutive_overruns: 5    # consecutive loop overruns before a category 1 stop
+feedback_deadline: 0.5         # wait for this cycle's feedback up to this fraction of a period
+energy_margin: 0.10            # E_p / P_act may exceed their limits by 10 % ...
+energy_violation_time: 0.5     # ... for at most this long (s) before a category 1 stop
+stop_active_behaviour: true    # category 1 stop when the passivity monitor observes active behaviour
+max_velocity: 100.0            # rad/s, fastest believable load or flywheel speed (plausibility)
+max_torque: 3.0                # Nm, largest believable spring torque (plausibility)
+category1_duration: 1.0        # s of damping-only (K = 0) control before torque off
+category1_damping: 0.04        # Nm s/rad during the category 1 stop
+bringup_timeout: 2.0           # s to wait for each bring-up step

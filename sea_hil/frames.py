@@ -1,0 +1,68 @@
+"""``sea-hil frames``: one control cycle of the rig protocol, encoded and decoded again.
+
+Useful to a firmware engineer as byte-level reference (the examples in
+firmware_protocol/PROTOCOL.md are checked against this output by the tests).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from sea_hil.cli import add_config_args, config_from_args
+from sea_hil.protocol import (
+    Ack,
+    AckedMessage,
+    AckResult,
+    AmpCommand,
+    AmpState,
+    AmpStatus,
+    Codec,
+    Configure,
+    EncoderFeedback,
+    EncoderScale,
+    FaultReset,
+    Heartbeat,
+    Node,
+    NodeState,
+    Payload,
+    Received,
+    Sync,
+)
+
+
+def example_cycle(codec: Codec, scale: EncoderScale, cycle: int = 1) -> list[tuple[str, Payload]]:
+    """A representative set of frames: bring-up, then one control cycle (load at 0.5 rad)."""
+    major, minor = codec.version
+    echo = cycle & 0xFF
+    return [
+        ("host heartbeat", Heartbeat(Node.HOST, NodeState.OPERATIONAL, major, minor, 1.0)),
+        ("amplifier heartbeat", Heartbeat(Node.AMPLIFIER, NodeState.PREOP, major, minor, 1.0)),
+        ("configure amplifier", Configure(command_timeout=0.020, current_limit=10.0,
+                                          host_heartbeat_timeout=0.3)),
+        ("acknowledge", Ack(AckedMessage.CONFIGURE, AckResult.ACCEPTED, 0)),
+        ("fault reset", FaultReset()),
+        ("start cycle", Sync(cycle)),
+        ("encoder sample", EncoderFeedback(echo, scale.motor_counts(0.6), scale.load_counts(0.5))),
+        ("amplifier status", AmpStatus(AmpState.ENABLED, 1.25, sync_echo=echo, bus_voltage=24.0)),
+        ("current command", AmpCommand(current=-0.75, enable=True, sync_echo=echo)),
+    ]
+
+
+def configure_parser(parser: argparse.ArgumentParser) -> None:
+    add_config_args(parser)
+    parser.add_argument("--cycle", type=int, default=1, help="Sync cycle counter to use")
+
+
+def run(args: argparse.Namespace) -> int:
+    config = config_from_args(args)
+    codec = Codec(axis=config.rig.bus.axis)
+    scale = EncoderScale.from_rig(config.rig)
+    print(f"sea-hil protocol {codec.version[0]}.{codec.version[1]}, axis {codec.axis}, "
+          f"DBC sha256 {codec.sha256[:16]}...")
+    for what, payload in example_cycle(codec, scale, args.cycle):
+        msg = codec.encode(payload, counter=0)
+        back = codec.decode(msg)
+        assert isinstance(back, Received), back
+        print(f"  {what:<20} 0x{msg.arbitration_id:03X} [{msg.dlc}] {msg.data.hex(' ').upper()}  "
+              f"{back.payload}")
+    return 0
