@@ -12,6 +12,8 @@ plant:
     load_viscous: 5.0e-5       # Nm s/rad
     load_coulomb: 2.0e-3       # Nm
     coulomb_velocity: 0.05     # rad/s, tanh smoothing of Coulomb friction (no chatter)
+  integration_step: 2.5e-4     # s, longest plant sub-step (exact ZOH of the linear part; friction and
+                               # contact torques held per sub-step: stable for contact omega*h < 0.2)
 encoders:
   motor_counts_per_rev: 2000   # counts/rev on the motor shaft (Table II); theta resolves 3.75x finer
   load_counts_per_rev: 2000    # counts/rev on the load (Table II)

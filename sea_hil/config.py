@@ -59,9 +59,17 @@ def _range_text(meta: typing.Mapping[str, Any]) -> str:
     return f"{lo}, {hi}"
 
 
+def _allowed(meta: typing.Mapping[str, Any]) -> str:
+    """', allowed [lo, hi] unit' for fields with a range, else ''."""
+    if all(meta.get(b) is None for b in ("ge", "gt", "le", "lt")):
+        return ""
+    unit = f" {meta['unit']}" if meta.get("unit") else ""
+    return f", allowed {_range_text(meta)}{unit}"
+
+
 def _check_range(value: float, meta: typing.Mapping[str, Any], source: str, key: str) -> None:
     if not math.isfinite(value):
-        raise ConfigError(source, key, f"{value!r} is not a finite number")
+        raise ConfigError(source, key, f"{value!r} is not a finite number{_allowed(meta)}")
     bad = (
         (meta.get("ge") is not None and value < meta["ge"])
         or (meta.get("gt") is not None and value <= meta["gt"])
@@ -92,6 +100,8 @@ def _convert(tp: Any, value: Any, meta: typing.Mapping[str, Any], source: str, k
         )
     if isinstance(tp, type) and issubclass(tp, enum.Enum):
         allowed = [m.value for m in tp]
+        if isinstance(value, bool) and {"on", "off"} <= set(allowed):
+            value = "on" if value else "off"  # YAML 1.1 reads bare on/off as booleans
         if value not in allowed:
             raise ConfigError(source, key, f"{value!r} is not one of {allowed}")
         return tp(value)
@@ -101,12 +111,12 @@ def _convert(tp: Any, value: Any, meta: typing.Mapping[str, Any], source: str, k
         return value
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(source, key, f"expected an integer, got {value!r}")
+            raise ConfigError(source, key, f"expected an integer, got {value!r}{_allowed(meta)}")
         _check_range(value, meta, source, key)
         return value
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(source, key, f"expected a number, got {value!r}")
+            raise ConfigError(source, key, f"expected a number, got {value!r}{_allowed(meta)}")
         _check_range(float(value), meta, source, key)
         return float(value)
     if tp is str:
@@ -140,7 +150,7 @@ def from_mapping(cls: type, data: Any, source: str, prefix: str = "") -> Any:
             if dataclasses.is_dataclass(hints[name]):
                 kwargs[name] = from_mapping(hints[name], {}, source, key)
             else:
-                raise ConfigError(source, key, "missing required key")
+                raise ConfigError(source, key, f"missing required key{_allowed(f.metadata)}")
     obj = cls(**kwargs)
     check = getattr(obj, "validate", None)
     if check is not None:
@@ -185,6 +195,10 @@ class PlantConfig:
     motor_inertia: float = param(unit="kg m^2", gt=0.0, le=10.0, doc="B, motor + flywheel at the flywheel")
     belt_ratio: float = param(unit="-", gt=0.0, le=100.0, doc="speed reduction motor shaft -> flywheel (60/16)")
     friction: FrictionConfig = param()
+    integration_step: float = param(
+        2.5e-4, unit="s", gt=0.0, le=0.01,
+        doc="longest plant sub-step; nonlinear and contact torques are held over one sub-step",
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -269,6 +283,10 @@ class SafetyConfig:
     modulation: SafetyMode = param(SafetyMode.ON)
     energy_max: float = param(unit="J", ge=0.0, le=100.0, doc="E_p^max")
     power_max: float = param(unit="W", ge=0.0, le=1000.0, doc="P_act^max")
+    dissipative_damping: float = param(
+        0.04, unit="Nm s/rad", ge=0.0, le=10.0,
+        doc="D in the strictly dissipative mode (E_max = P_max = 0, K = 0): (18) would give 0",
+    )
     allow_unsafe_table1_combination: bool = param(False)
 
     def validate(self, source: str, prefix: str) -> None:
@@ -383,7 +401,11 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     path = [p for p in key.strip().split(".") if p]
     if not path:
         raise ConfigError("--set", text, "empty key")
-    return path, yaml.safe_load(raw) if raw.strip() else None
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else None
+    except yaml.YAMLError as exc:
+        raise ConfigError("--set", ".".join(path), f"invalid YAML value {raw!r}: {exc}") from None
+    return path, value
 
 
 def apply_overrides(tree: dict[str, Any], overrides: typing.Iterable[str]) -> None:

@@ -249,9 +249,9 @@ class Heartbeat:
     uptime: float = 0.0  # s
 
     def signals(self) -> dict[str, Any]:
+        uptime_ms = round(max(self.uptime, 0.0) * 1000.0) % (1 << 32)  # wraps at 2^32 ms
         return {"NodeState": int(self.state), "VersionMajor": self.version_major,
-                "VersionMinor": self.version_minor,
-                "Uptime": math.fmod(max(self.uptime, 0.0), 4294967.295)}
+                "VersionMinor": self.version_minor, "Uptime": uptime_ms / 1000.0}
 
     @property
     def dbc_name(self) -> str:
@@ -648,11 +648,17 @@ class EncoderScale:
 
     def motor_counts(self, theta: float) -> int:
         """Unwrapped motor counts for flywheel angle theta (rad): floor."""
-        return math.floor(theta / self.rad_per_motor_count)
+        return _floor_counts(theta / self.rad_per_motor_count)
 
     def load_counts(self, q: float) -> int:
         """Unwrapped load counts for load angle q (rad): floor."""
-        return math.floor(q / self.rad_per_load_count)
+        return _floor_counts(q / self.rad_per_load_count)
+
+
+def _floor_counts(x: float) -> int:
+    """floor(x), but an x within float rounding of a count edge is that edge (theta(n) -> n)."""
+    n = round(x)
+    return n if abs(x - n) < 1e-9 else math.floor(x)
 
 
 class CountUnwrapper:

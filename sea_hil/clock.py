@@ -1,0 +1,108 @@
+"""Clocks for the control loop: real time (monotonic, sleep-then-spin) or lockstep.
+
+Both expose ``now()`` in s and ``sleep_until(t)``.  The control loop computes
+absolute deadlines ``t0 + k * period`` (no drift) and sleeps to each.
+"""
+
+from __future__ import annotations
+
+import gc
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+
+class RealTimeClock:
+    """``time.monotonic`` with a sleep-then-spin wait.
+
+    Sleeps until ``spin`` s before the deadline, then spins on the clock, yielding
+    the GIL (``sleep(0)``) so in-process threads (virtual rig, log writer) still run.
+    """
+
+    lockstep = False
+
+    def __init__(self, spin: float = 2e-4) -> None:
+        self.spin = spin
+        self.now: Callable[[], float] = time.monotonic
+
+    def sleep_until(self, t: float) -> None:
+        remaining = t - time.monotonic()
+        if remaining > self.spin:
+            time.sleep(remaining - self.spin)
+        while time.monotonic() < t:
+            time.sleep(0)
+
+    def wall_ns(self) -> int:
+        """Host time for log records, ns since the epoch."""
+        return time.time_ns()
+
+
+class LockstepClock:
+    """Simulated time: ``sleep_until`` jumps there and runs the ``on_advance`` hooks.
+
+    The in-process virtual rig registers its ``pump`` so that it sees the new time
+    (heartbeats, watchdogs) whenever the host waits.
+    """
+
+    lockstep = True
+
+    def __init__(self, start: float = 0.0) -> None:
+        self._t = start
+        self.on_advance: list[Callable[[], object]] = []
+
+    def now(self) -> float:
+        return self._t
+
+    def sleep_until(self, t: float) -> None:
+        if t > self._t:
+            self._t = t
+        for hook in self.on_advance:
+            hook()
+
+    def wall_ns(self) -> int:
+        """Log time in lockstep is simulated time, so logs are reproducible."""
+        return round(self._t * 1e9)
+
+
+@dataclass(frozen=True)
+class RealtimeSettings:
+    """Optional real-time settings for the control thread, applied when permitted."""
+
+    fifo_priority: int | None = None  # SCHED_FIFO priority 1..99
+    cpu: int | None = None  # pin the control thread to this CPU
+    freeze_gc: bool = True  # gc.freeze() + gc.disable() for the run
+
+    def apply(self) -> list[str]:
+        """Apply to the calling thread; return one line per setting, saying what happened."""
+        report = []
+        if self.fifo_priority is not None:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(self.fifo_priority))
+                report.append(f"SCHED_FIFO priority {self.fifo_priority}: applied")
+            except (OSError, AttributeError) as exc:
+                report.append(f"SCHED_FIFO priority {self.fifo_priority}: not permitted ({exc})")
+        else:
+            report.append("SCHED_FIFO: off (use --fifo-priority)")
+        if self.cpu is not None:
+            try:
+                os.sched_setaffinity(0, {self.cpu})
+                report.append(f"CPU affinity {self.cpu}: applied")
+            except (OSError, AttributeError) as exc:
+                report.append(f"CPU affinity {self.cpu}: not permitted ({exc})")
+        else:
+            report.append("CPU affinity: off (use --cpu)")
+        if self.freeze_gc:
+            gc.collect()
+            gc.freeze()
+            gc.disable()
+            report.append("garbage collector: frozen and disabled for the run")
+        else:
+            report.append("garbage collector: enabled")
+        return report
+
+    def restore(self) -> None:
+        """Undo what can be undone (the garbage collector)."""
+        if self.freeze_gc:
+            gc.enable()
+            gc.unfreeze()

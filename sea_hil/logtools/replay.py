@@ -1,0 +1,96 @@
+"""``sea-hil replay LOG --bus INTERFACE:CHANNEL``: send a recorded rig's frames back onto a bus.
+
+By default only the rig-side frames (``/can/rx``: what the host received) are sent, with their
+recorded timing (scaled by ``--speed``; ``--speed 0`` sends as fast as possible), onto a
+``virtual`` bus -- for testing a host against a recorded rig.  Sending the host's commands
+(``--include-host-frames``) or sending anything onto a non-virtual interface can move real
+hardware and is refused (exit 2) unless ``--i-understand-this-moves-hardware`` is given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import can
+
+from sea_hil.cli import parse_bus
+from sea_hil.config import ConfigError
+from sea_hil.logtools.export import load_frames
+from sea_hil.logtools.reader import LogError
+
+HARDWARE_FLAG = "--i-understand-this-moves-hardware"
+SAFE_INTERFACES = frozenset({"virtual"})
+
+
+def refusal(interface: str, include_host_frames: bool, confirmed: bool) -> str | None:
+    """Why this replay is refused, or None if it may go ahead."""
+    if confirmed:
+        return None
+    if interface not in SAFE_INTERFACES:
+        return (f"refusing to replay onto interface {interface!r}: only 'virtual' buses are safe; a real "
+                f"bus may reach an amplifier. Pass {HARDWARE_FLAG} if that is what you want.")
+    if include_host_frames:
+        return (f"refusing to send the host's recorded commands (AmpCommand, Configure, ...): a rig on the "
+                f"bus would act on them. Pass {HARDWARE_FLAG} together with --include-host-frames.")
+    return None
+
+
+def replay_frames(frames: Sequence[can.Message], bus: can.BusABC, *, speed: float = 1.0,
+                  sleep: Callable[[float], None] = time.sleep,
+                  clock: Callable[[], float] = time.monotonic) -> int:
+    """Send ``frames`` in order, keeping their relative timing / ``speed`` (0 = no waiting)."""
+    if not frames:
+        return 0
+    first = frames[0].timestamp
+    start = clock()
+    for m in frames:
+        if speed > 0:
+            due = start + (m.timestamp - first) / speed
+            wait = due - clock()
+            if wait > 0:
+                sleep(wait)
+        out = can.Message(arbitration_id=m.arbitration_id, is_extended_id=m.is_extended_id,
+                          is_remote_frame=m.is_remote_frame, is_error_frame=m.is_error_frame,
+                          is_fd=m.is_fd, dlc=m.dlc, data=m.data, check=False)
+        bus.send(out)
+    return len(frames)
+
+
+def configure_parser(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("log", type=Path, help="MCAP log")
+    parser.add_argument("--bus", required=True, metavar="INTERFACE:CHANNEL",
+                        help="bus to send on, e.g. virtual:sea-hil (others need " + HARDWARE_FLAG + ")")
+    parser.add_argument("--speed", type=float, default=1.0,
+                        help="time scale: 1 = recorded timing, 2 = twice as fast, 0 = no waiting")
+    parser.add_argument("--include-host-frames", action="store_true",
+                        help="also send the host's frames (/can/tx); needs " + HARDWARE_FLAG)
+    parser.add_argument(HARDWARE_FLAG, dest="confirmed", action="store_true",
+                        help="allow a non-virtual bus and host frames: this can move real hardware")
+
+
+def run(args: argparse.Namespace) -> int:
+    try:
+        interface, channel = parse_bus(args.bus)
+    except ConfigError as exc:
+        print(f"sea-hil replay: {exc}", file=sys.stderr)
+        return 2
+    why = refusal(interface, args.include_host_frames, args.confirmed)
+    if why is not None:
+        print(f"sea-hil replay: {why}", file=sys.stderr)
+        return 2
+    if args.speed < 0:
+        print(f"sea-hil replay: --speed must be >= 0, got {args.speed}", file=sys.stderr)
+        return 2
+    try:
+        frames = load_frames(args.log, rx=True, tx=args.include_host_frames)
+    except LogError as exc:
+        print(f"sea-hil replay: {exc}", file=sys.stderr)
+        return 2
+    with can.Bus(interface=interface, channel=channel) as bus:
+        n = replay_frames(frames, bus, speed=args.speed)
+    print(f"replayed {n} frames onto {interface}:{channel}")
+    return 0

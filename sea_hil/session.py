@@ -1,0 +1,205 @@
+"""Wiring for one run: bus(es), virtual rig (if in-process), log, driver, threads.
+
+Used by ``sea-hil run``, ``sea-hil experiment`` and the tests.  Everything here is
+shell: it owns the resources and guarantees the shutdown order -- amplifier
+disabled (also on exceptions and Ctrl-C), then threads stopped, then the log
+closed, then the buses.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import can
+
+from sea_hil.clock import LockstepClock, RealTimeClock, RealtimeSettings
+from sea_hil.config import Config, dump_config
+from sea_hil.driver import BringupError, Driver, RunSummary
+from sea_hil.protocol import DBC_PATH
+from sea_hil.scenario import Scenario
+
+
+@dataclass
+class RunOptions:
+    """How to run: in-process rig or an external bus, lockstep or real time, where to log."""
+
+    duration: float | None = None  # s (simulated in lockstep); None = scenario duration
+    lockstep: bool = True
+    bus: tuple[str, str] | None = None  # (interface, channel) of an external rig; None = in-process rig
+    log_path: Path | None = None  # .mcap; None = no log
+    realtime: RealtimeSettings = field(default_factory=RealtimeSettings)
+    stop: threading.Event | None = None
+    status: Callable[[Driver], None] | None = None  # called from a status thread at ~4 Hz
+
+
+@dataclass
+class RunResult:
+    """Outcome of a run."""
+
+    summary: RunSummary
+    log_path: Path | None
+    expected_stop: bool  # the scenario injects faults on purpose
+    bringup_error: str = ""
+    dropped_log_records: int = 0
+
+    @property
+    def ok(self) -> bool:
+        """True when the run ended normally or stopped because of a fault injected on purpose."""
+        if self.bringup_error:
+            return False
+        return not self.summary.fault or self.expected_stop
+
+
+def _open_logger(path: Path, config: Config, scenario: Scenario, interface: str, channel: str,
+                 lockstep: bool):
+    from sea_hil.mcap_log import McapLogger
+
+    meta = {  # the logger adds sea-hil version, git revision and the DBC's sha256
+        "sea-hil": {
+            "interface": interface,
+            "channel": channel, "rate_hz": str(config.rig.control_rate),
+            "time_mode": "lockstep" if lockstep else "realtime", "scenario": scenario.name,
+            "modulation": config.controller.safety.modulation.value,
+            "energy_max_J": str(config.controller.safety.energy_max),
+            "power_max_W": str(config.controller.safety.power_max),
+        },
+    }
+    attachments = [("config.yaml", dump_config(config).encode(), "application/yaml")]
+    logger = McapLogger(path, metadata=meta, attachments=attachments, dbc_path=DBC_PATH)
+    logger.start()
+    return logger
+
+
+def run_session(config: Config, scenario: Scenario, options: RunOptions) -> RunResult:
+    """Bring up, run and shut down one session; never leaves the amplifier enabled."""
+    from sea_hil.rig import VirtualRig
+
+    duration = options.duration if options.duration is not None else scenario.duration
+    in_process = options.bus is None
+    lockstep = options.lockstep and in_process
+    if in_process:
+        interface, channel = "virtual", f"sea-hil-{uuid.uuid4().hex[:8]}"
+        host_bus = can.Bus(interface=interface, channel=channel, preserve_timestamps=lockstep)
+        rig_bus = can.Bus(interface=interface, channel=channel, preserve_timestamps=lockstep)
+    else:
+        assert options.bus is not None
+        interface, channel = options.bus
+        kwargs = {"bitrate": config.rig.bus.bitrate} if interface not in ("virtual", "remote") else {}
+        host_bus = can.Bus(interface=interface, channel=channel, **kwargs)
+        rig_bus = None
+    clock: LockstepClock | RealTimeClock = LockstepClock() if lockstep else RealTimeClock()
+    logger = None
+    rig = None
+    status_stop = threading.Event()
+    status_thread = None
+    result_summary = RunSummary()
+    bringup_error = ""
+    try:
+        if options.log_path is not None:
+            logger = _open_logger(options.log_path, config, scenario, interface, channel, lockstep)
+        if in_process:
+            assert rig_bus is not None
+            lg = logger
+
+            def on_truth(truth) -> None:
+                if lg is not None:
+                    lg.log("/sim/truth", clock.wall_ns(), truth)
+
+            def on_event(t: float, level: str, text: str) -> None:
+                if lg is not None:
+                    lg.event(clock.wall_ns(), level, text, name="virtual-rig")
+
+            rig = VirtualRig(rig_bus, config, scenario, lockstep=lockstep,
+                             clock=clock.now if lockstep else time.monotonic,
+                             on_truth=on_truth, on_event=on_event)
+            if lockstep:
+                assert isinstance(clock, LockstepClock)
+                clock.on_advance.append(rig.pump)
+            else:
+                rig.start()
+        driver = Driver(host_bus, config, clock=clock, pump=rig.pump if (rig and lockstep) else None,
+                        logger=logger, reference=scenario.reference, channel=f"{interface}:{channel}",
+                        realtime=options.realtime)
+        if options.status is not None:
+            status_thread = threading.Thread(target=_status_loop, args=(options.status, driver, status_stop),
+                                             name="sea-hil-status", daemon=True)
+            status_thread.start()
+        try:
+            try:
+                driver.bring_up()
+            except BringupError as exc:
+                bringup_error = str(exc)
+                if logger is not None:
+                    logger.event(clock.wall_ns(), "ERROR", f"bring-up failed: {exc}")
+            else:
+                result_summary = _run_in_thread(driver, duration, options.stop)
+        finally:
+            driver.shutdown()
+            _drain_remaining(driver)
+    finally:
+        status_stop.set()
+        if status_thread is not None:
+            status_thread.join(timeout=1.0)
+        if rig is not None and not lockstep:
+            rig.stop()
+        dropped = 0
+        log_path = None
+        if logger is not None:
+            dropped = logger.dropped
+            log_path = logger.close()
+        with contextlib.suppress(Exception):
+            host_bus.shutdown()
+        if rig_bus is not None:
+            with contextlib.suppress(Exception):
+                rig_bus.shutdown()
+    return RunResult(summary=result_summary, log_path=log_path, expected_stop=bool(scenario.faults),
+                     bringup_error=bringup_error, dropped_log_records=dropped)
+
+
+def _run_in_thread(driver: Driver, duration: float, stop: threading.Event | None) -> RunSummary:
+    """Run the loop on a dedicated control thread; Ctrl-C in the caller requests a stop."""
+    stop = stop or threading.Event()
+    box: dict[str, object] = {}
+
+    def target() -> None:
+        try:
+            box["summary"] = driver.run(duration, stop)
+        except BaseException as exc:  # the shell must report it, and shutdown still runs
+            box["error"] = exc
+
+    thread = threading.Thread(target=target, name="sea-hil-control", daemon=True)
+    thread.start()
+    try:
+        while thread.is_alive():
+            thread.join(timeout=0.1)
+    except KeyboardInterrupt:
+        stop.set()
+        thread.join(timeout=5.0)
+    if "error" in box:
+        raise box["error"]  # type: ignore[misc]
+    summary = box.get("summary")
+    assert isinstance(summary, RunSummary)
+    return summary
+
+
+def _drain_remaining(driver: Driver) -> None:
+    """Log the frames still queued on the host bus after shutdown (so the log has every frame)."""
+    for _ in range(10_000):
+        try:
+            msg = driver.bus.recv(timeout=0.0 if driver.lockstep else 0.02)
+        except can.CanError:
+            return
+        if msg is None:
+            return
+        driver._handle(msg)
+
+
+def _status_loop(callback: Callable[[Driver], None], driver: Driver, stop: threading.Event) -> None:
+    while not stop.wait(0.25):
+        callback(driver)

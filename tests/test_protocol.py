@@ -1,0 +1,436 @@
+"""sea_hil.protocol against the DBC, an independent parser (canmatrix) and the E2E rules."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from decimal import Decimal
+
+import can
+import canmatrix
+import canmatrix.formats
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from sea_hil.config import load_config
+from sea_hil.frames import example_cycle
+from sea_hil.protocol import (
+    DBC_PATH,
+    Ack,
+    AckedMessage,
+    AckResult,
+    AmpCommand,
+    AmpFault,
+    AmpState,
+    AmpStatus,
+    Codec,
+    Configure,
+    CounterMonitor,
+    CounterVerdict,
+    CountUnwrapper,
+    Emergency,
+    EncoderFeedback,
+    EncoderScale,
+    Endpoint,
+    ErrorCode,
+    FaultReset,
+    Heartbeat,
+    Node,
+    NodeState,
+    Payload,
+    Received,
+    Rejected,
+    RejectReason,
+    Sync,
+    crc8_sae_j1850,
+    e2e_crc,
+)
+
+CODEC = Codec()
+MODULO = CODEC.counts_modulo
+SETTINGS = settings(max_examples=200, deadline=None)
+
+
+def reference_crc8(data: bytes) -> int:
+    """Bitwise CRC-8/SAE-J1850, written from the catalogue entry (independent of the crc library)."""
+    crc = 0xFF
+    for byte in data:
+        crc ^= byte
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+    return crc ^ 0xFF
+
+
+def dbc_name(payload: Payload) -> str:
+    return payload.dbc_name if isinstance(payload, Heartbeat) else payload.DBC_NAME
+
+
+def lsb(message: str, signal: str) -> float:
+    return CODEC.message(message).get_signal_by_name(signal).scale
+
+
+def phys(message: str, signal: str) -> st.SearchStrategy[float]:
+    """Floats over the DBC's physical range of a scaled signal."""
+    s = CODEC.message(message).get_signal_by_name(signal)
+    return st.floats(float(s.minimum), float(s.maximum), allow_nan=False)
+
+
+def raw_range(message: str, signal: str) -> st.SearchStrategy[int]:
+    s = CODEC.message(message).get_signal_by_name(signal)
+    return st.integers(0, (1 << s.length) - 1)
+
+
+#: float field of each payload type -> DBC signal it travels in (for the half-LSB check)
+FLOAT_SIGNALS = {
+    (AmpCommand, "current"): ("AmpCommand", "CurrentSetpoint"),
+    (AmpStatus, "current"): ("AmpStatus", "MeasuredCurrent"),
+    (AmpStatus, "bus_voltage"): ("AmpStatus", "BusVoltage"),
+    (Heartbeat, "uptime"): ("HeartbeatHost", "Uptime"),
+    (Configure, "command_timeout"): ("Configure", "CommandTimeout"),
+    (Configure, "current_limit"): ("Configure", "CurrentLimit"),
+    (Configure, "host_heartbeat_timeout"): ("Configure", "HostHeartbeatTimeout"),
+}
+
+counts = st.integers(-MODULO, MODULO - 1)  # both the plain range and wrapped negatives
+echo = raw_range("EncoderFeedback", "SyncEcho")
+PAYLOADS: dict[str, st.SearchStrategy[Payload]] = {
+    "Sync": st.builds(Sync, cycle=raw_range("Sync", "CycleCounter")),
+    "EncoderFeedback": st.builds(
+        EncoderFeedback, sync_echo=echo, motor_counts=counts, load_counts=counts,
+        motor_error=st.booleans(), load_error=st.booleans(),
+        motor_index_seen=st.booleans(), load_index_seen=st.booleans()),
+    "AmpCommand": st.builds(AmpCommand, current=phys("AmpCommand", "CurrentSetpoint"),
+                            enable=st.booleans(), sync_echo=echo),
+    "AmpStatus": st.builds(
+        AmpStatus, state=st.sampled_from(AmpState), current=phys("AmpStatus", "MeasuredCurrent"),
+        faults=st.integers(0, 255).map(AmpFault),
+        rejected_commands=raw_range("AmpStatus", "RejectedCommands"), sync_echo=echo,
+        bus_voltage=phys("AmpStatus", "BusVoltage")),
+    # Uptime stops one LSB short of the top: see test_heartbeat_uptime_top_value_round_trips.
+    "Heartbeat": st.builds(
+        Heartbeat, node=st.sampled_from(Node), state=st.sampled_from(NodeState),
+        version_major=st.integers(0, 255), version_minor=st.integers(0, 255),
+        uptime=st.floats(0.0, 4294967.2949)),
+    "Configure": st.builds(
+        Configure, command_timeout=phys("Configure", "CommandTimeout"),
+        current_limit=phys("Configure", "CurrentLimit"),
+        host_heartbeat_timeout=phys("Configure", "HostHeartbeatTimeout")),
+    "FaultReset": st.just(FaultReset()),
+    "Ack": st.builds(Ack, acked=st.sampled_from(AckedMessage), result=st.sampled_from(AckResult),
+                     acked_counter=st.integers(0, 15)),
+    "Emergency": st.builds(
+        Emergency, node=st.sampled_from(Node), error_code=st.sampled_from(ErrorCode),
+        faults=st.integers(0, 255).map(AmpFault), active=st.booleans()),
+}
+any_payload = st.one_of(*PAYLOADS.values())
+
+
+def assert_same_payload(sent: Payload, got: Payload) -> None:
+    """Equal field by field; scaled floats within half an LSB; counts modulo 2^20."""
+    assert type(got) is type(sent)
+    for f in dataclasses.fields(sent):
+        a, b = getattr(sent, f.name), getattr(got, f.name)
+        if (type(sent), f.name) in FLOAT_SIGNALS:
+            half = lsb(*FLOAT_SIGNALS[(type(sent), f.name)]) / 2
+            assert abs(a - b) <= half * (1 + 1e-9), f"{f.name}: sent {a}, got {b}"
+        elif f.name.endswith("_counts"):
+            assert b == a % MODULO, f.name
+        elif f.name in ("sync_echo", "rejected_commands"):
+            assert b == a % 256, f.name
+        else:
+            assert b == a, f.name
+
+
+# ------------------------------------------------------------------ round trips
+
+
+def test_every_dbc_message_has_a_strategy() -> None:
+    heartbeats = {m.name for m in CODEC.db.messages if m.name.startswith("Heartbeat")}
+    assert {*PAYLOADS, *heartbeats} - {"Heartbeat"} == {m.name for m in CODEC.db.messages}
+
+
+@pytest.mark.parametrize("name", PAYLOADS)
+@SETTINGS
+@given(data=st.data(), counter=st.integers(0, 1000))
+def test_round_trip(name: str, data: st.DataObject, counter: int) -> None:
+    payload = data.draw(PAYLOADS[name])
+    msg = CODEC.encode(payload, counter)
+    assert msg.arbitration_id == CODEC.frame_id(dbc_name(payload))
+    assert not msg.is_extended_id and msg.dlc == 8 and len(msg.data) == 8
+    assert msg.data[1] & 0x0F == counter % 16, "alive counter in bits 8..11"
+    expected_crc = reference_crc8(msg.arbitration_id.to_bytes(2, "little") + bytes(msg.data[1:]))
+    assert msg.data[0] == expected_crc, "CRC in byte 0"
+    got = CODEC.decode(msg)
+    assert isinstance(got, Received), got
+    assert got.counter == counter % 16
+    assert_same_payload(payload, got.payload)
+
+
+def test_heartbeat_uptime_top_value_round_trips() -> None:
+    top = Heartbeat(Node.HOST, NodeState.OPERATIONAL, 1, 0, 4294967.295)
+    got = CODEC.decode(CODEC.encode(top, 0))
+    assert isinstance(got, Received)
+    assert got.payload.uptime == pytest.approx(4294967.295)
+
+
+@pytest.mark.parametrize("axis", [1, 15])
+def test_axis_is_in_the_low_id_bits_and_in_the_crc(axis: int) -> None:
+    codec = Codec(axis=axis)
+    msg = codec.encode(Sync(7), 0)
+    assert msg.arbitration_id == CODEC.frame_id("Sync") + axis
+    assert isinstance(codec.decode(msg), Received)
+    moved = can.Message(arbitration_id=CODEC.frame_id("Sync"), data=msg.data, is_extended_id=False)
+    assert codec.decode(moved).reason is RejectReason.WRONG_AXIS
+    assert CODEC.decode(moved).reason is RejectReason.BAD_CRC, "the ID is covered by the CRC"
+
+
+# ------------------------------------------------------------- independent parser
+
+
+CANMATRIX = canmatrix.formats.loadp_flat(str(DBC_PATH))
+
+
+def test_canmatrix_reads_the_same_database() -> None:
+    assert CANMATRIX.attributes["ProtocolVersionMajor"] == str(CODEC.version[0])
+    assert CANMATRIX.attributes["AxisFieldBits"] == str(CODEC.axis_bits)
+    assert {f.arbitration_id.id for f in CANMATRIX.frames} == set(CODEC.frame_ids())
+
+
+@SETTINGS
+@given(payload=any_payload, counter=st.integers(0, 15))
+def test_canmatrix_decodes_our_frames_to_the_same_values(payload: Payload, counter: int) -> None:
+    msg = CODEC.encode(payload, counter)
+    theirs = CANMATRIX.frame_by_id(canmatrix.ArbitrationId(msg.arbitration_id)).decode(bytes(msg.data))
+    ours = CODEC.message(msg.arbitration_id).decode(bytes(msg.data), decode_choices=False)
+    assert set(theirs) == set(ours)
+    for name, value in ours.items():
+        assert theirs[name].phys_value == Decimal(str(value)).quantize(theirs[name].phys_value), name
+    assert int(theirs["AliveCounter"].raw_value) == counter
+    assert int(theirs["CRC"].raw_value) == msg.data[0]
+
+
+# --------------------------------------------------------------------------- CRC
+
+
+def test_crc_check_value() -> None:
+    assert crc8_sae_j1850(b"123456789") == 0x4B
+    assert reference_crc8(b"123456789") == 0x4B
+
+
+@SETTINGS
+@given(data=st.binary(max_size=16))
+def test_crc_library_matches_reference(data: bytes) -> None:
+    assert crc8_sae_j1850(data) == reference_crc8(data)
+
+
+def few_examples() -> list[can.Message]:
+    """The bring-up + one-cycle examples, and two more of every frame type."""
+    rig = load_config().rig
+    frames = [CODEC.encode(p, 0) for _, p in example_cycle(CODEC, EncoderScale.from_rig(rig))]
+    extra: list[Payload] = [
+        Sync(0), Sync(0xFFFFFFFF),
+        EncoderFeedback(0, 0, 0), EncoderFeedback(255, MODULO - 1, MODULO - 1, True, True, True, True),
+        AmpCommand(0.0, False), AmpCommand(-32.768, True, 255),
+        AmpStatus(AmpState.DISABLED, 0.0),
+        AmpStatus(AmpState.FAULT, 32.767, AmpFault(0xFF), 255, 255, 51.0),
+        Heartbeat(Node.ENCODER, NodeState.BOOT, 0, 0),
+        Heartbeat(Node.AMPLIFIER, NodeState.FAULT, 255, 255, 9.0),
+        Configure(1.0, 32.767, 10.0), FaultReset(),
+        Ack(AckedMessage.FAULT_RESET, AckResult.CAUSE_ACTIVE, 15),
+        Ack(AckedMessage.CONFIGURE, AckResult.WRONG_STATE, 3),
+        Emergency(Node.AMPLIFIER, ErrorCode.OVERCURRENT, AmpFault.OVERCURRENT),
+        Emergency(Node.ENCODER, ErrorCode.LOAD_ENCODER_ERROR, active=False),
+    ]
+    return frames + [CODEC.encode(p, i) for i, p in enumerate(extra)]
+
+
+@pytest.mark.parametrize("msg", few_examples(), ids=lambda m: f"0x{m.arbitration_id:03X}-{m.data.hex()}")
+def test_every_single_bit_flip_is_detected(msg: can.Message) -> None:
+    assert isinstance(CODEC.decode(msg), Received)
+    for bit in range(64):
+        data = bytearray(msg.data)
+        data[bit // 8] ^= 1 << (bit % 8)
+        flipped = can.Message(arbitration_id=msg.arbitration_id, data=data, is_extended_id=False)
+        got = CODEC.decode(flipped)
+        assert isinstance(got, Rejected) and got.reason is RejectReason.BAD_CRC, f"bit {bit}: {got}"
+
+
+# ---------------------------------------------------------------------- bad frames
+
+
+def frame(fid: int, data: bytes, **kw: object) -> can.Message:
+    return can.Message(arbitration_id=fid, data=data, is_extended_id=kw.pop("is_extended_id", False), **kw)
+
+
+def with_valid_crc(fid: int, data: bytes) -> bytes:
+    out = bytearray(data)
+    out[0] = e2e_crc(fid, out)
+    return bytes(out)
+
+
+def reason(msg: can.Message) -> RejectReason | None:
+    got = CODEC.decode(msg)
+    return got.reason if isinstance(got, Rejected) else None
+
+
+GOOD = CODEC.encode(AmpStatus(AmpState.ENABLED, 1.0), 0)
+
+
+@pytest.mark.parametrize("fid", [0x000, 0x123, 0x7FF, 0x400])
+def test_unknown_id(fid: int) -> None:
+    assert reason(frame(fid, with_valid_crc(fid, bytes(8)))) is RejectReason.UNKNOWN_ID
+
+
+def test_wrong_axis() -> None:
+    other = Codec(axis=2).encode(AmpStatus(AmpState.ENABLED, 1.0), 0)
+    assert reason(other) is RejectReason.WRONG_AXIS
+
+
+@pytest.mark.parametrize("length,dlc", [(7, 7), (7, 8), (8, 7), (0, 0)])
+def test_wrong_length(length: int, dlc: int) -> None:
+    msg = frame(GOOD.arbitration_id, bytes(GOOD.data[:length]), dlc=dlc)
+    assert reason(msg) is RejectReason.WRONG_LENGTH
+
+
+@pytest.mark.parametrize("kind", ["is_extended_id", "is_remote_frame", "is_error_frame", "is_fd"])
+def test_not_classic_data_frames(kind: str) -> None:
+    msg = frame(GOOD.arbitration_id, bytes(GOOD.data), **{kind: True})
+    assert reason(msg) is RejectReason.NOT_CLASSIC_DATA
+
+
+def test_bad_crc() -> None:
+    data = bytearray(GOOD.data)
+    data[0] ^= 0xFF
+    assert reason(frame(GOOD.arbitration_id, bytes(data))) is RejectReason.BAD_CRC
+
+
+@pytest.mark.parametrize("message,signal,value", [
+    ("AmpStatus", "State", 3),
+    ("HeartbeatEncoder", "NodeState", 7),
+    ("Emergency", "NodeId", 5),
+    ("Emergency", "ErrorCode", 0x99),
+    ("Ack", "AckedMessage", 0),
+    ("Ack", "Result", 9),
+])
+def test_value_outside_value_table_is_undecodable(message: str, signal: str, value: int) -> None:
+    msg_def = CODEC.message(message)
+    sig = {s.name: 0 for s in msg_def.signals}
+    sig.update({"AckedMessage": 1, signal: value})
+    fid = CODEC.frame_id(message)
+    data = with_valid_crc(fid, msg_def.encode(sig, strict=False, scaling=False))
+    got = CODEC.decode(frame(fid, data))
+    assert isinstance(got, Rejected) and got.reason is RejectReason.UNDECODABLE, got
+    assert got.name == message
+
+
+def test_endpoint_counter_rules() -> None:
+    host, amp = Endpoint(CODEC), Endpoint(CODEC, max_delta=3)
+    frames = [host.make(AmpCommand(0.1 * i, True, i)) for i in range(16)]
+    assert isinstance(amp.receive(frames[0]), Received)
+    assert amp.last_verdict is CounterVerdict.INITIAL
+    assert isinstance(amp.receive(frames[1]), Received) and amp.last_verdict is CounterVerdict.OK
+    assert amp.receive(frames[1]).reason is RejectReason.REPEATED_COUNTER
+    lost = amp.receive(frames[4])  # 2 and 3 lost
+    assert isinstance(lost, Received) and amp.last_verdict is CounterVerdict.OK_SOME_LOST
+    assert amp.receive(frames[9]).reason is RejectReason.WRONG_SEQUENCE
+    assert isinstance(amp.receive(frames[10]), Received), "resynchronised after a wrong sequence"
+    assert amp.last_verdict is CounterVerdict.OK
+
+
+@SETTINGS
+@given(max_delta=st.integers(1, 15), last=st.integers(0, 15), delta=st.integers(0, 15))
+def test_counter_monitor_classifies_by_delta(max_delta: int, last: int, delta: int) -> None:
+    monitor = CounterMonitor(max_delta)
+    assert monitor.check(0x100, last) is CounterVerdict.INITIAL
+    verdict = monitor.check(0x100, (last + delta) % 16)
+    if delta == 0:
+        assert verdict is CounterVerdict.REPEATED
+    elif delta == 1:
+        assert verdict is CounterVerdict.OK
+    elif delta <= max_delta:
+        assert verdict is CounterVerdict.OK_SOME_LOST
+    else:
+        assert verdict is CounterVerdict.WRONG_SEQUENCE
+    assert monitor.check(0x101, last) is CounterVerdict.INITIAL, "counters are per frame ID"
+
+
+def test_counter_monitor_rejects_bad_max_delta() -> None:
+    for bad in (0, 16):
+        with pytest.raises(ValueError, match="max_delta"):
+            CounterMonitor(bad)
+
+
+AXIS_CODECS = {axis: Codec(axis=axis) for axis in (0, 1, 15)}
+
+
+@settings(max_examples=400, deadline=None)
+@given(fid=st.integers(0, 0x7FF), data=st.binary(min_size=0, max_size=8), fix_crc=st.booleans(),
+       extended=st.booleans(), axis=st.sampled_from(sorted(AXIS_CODECS)))
+def test_decoder_never_raises(fid: int, data: bytes, fix_crc: bool, extended: bool, axis: int) -> None:
+    if fix_crc and len(data) == 8:
+        data = with_valid_crc(fid, data)
+    got = AXIS_CODECS[axis].decode(frame(fid, data, is_extended_id=extended))
+    assert isinstance(got, Received | Rejected)
+
+
+@SETTINGS
+@given(base=st.sampled_from(sorted(m.frame_id for m in CODEC.db.messages)),
+       data=st.binary(min_size=7, max_size=7))
+def test_decoder_never_raises_on_known_ids_with_valid_crc(base: int, data: bytes) -> None:
+    got = CODEC.decode(frame(base, with_valid_crc(base, b"\0" + data)))
+    assert isinstance(got, Received) or got.reason is RejectReason.UNDECODABLE
+
+
+# ------------------------------------------------------------------ counts <-> rad
+
+
+def test_unwrap_across_zero_and_top_both_directions() -> None:
+    up = CountUnwrapper(MODULO)
+    assert [up.update(r) for r in (MODULO - 2, MODULO - 1, 0, 3)] == [-2, -1, 0, 3]
+    down = CountUnwrapper(MODULO)
+    assert [down.update(r) for r in (2, 0, MODULO - 1, MODULO - 5)] == [2, 0, -1, -5]
+    high = CountUnwrapper(MODULO)  # around +2^20 rather than 0
+    true = [MODULO // 2 - 1, MODULO - 2, MODULO + 4, MODULO - 3]  # steps 2^19 - 1, +6, -7
+    values = [high.update(t % MODULO) for t in true]
+    assert [v - values[0] for v in values] == [t - true[0] for t in true]
+
+
+@SETTINGS
+@given(start=st.integers(-(1 << 24), 1 << 24),
+       steps=st.lists(st.integers(-(MODULO // 2) + 1, MODULO // 2 - 1), max_size=30))
+def test_unwrap_follows_any_walk_with_small_steps(start: int, steps: list[int]) -> None:
+    unwrapper = CountUnwrapper(MODULO)
+    first = unwrapper.update(start % MODULO)
+    assert -(MODULO // 2) <= first < MODULO // 2
+    true = start
+    for step in steps:
+        true += step
+        assert unwrapper.update(true % MODULO) - first == true - start
+
+
+def test_encoder_scale_belt_ratio_from_rig_config() -> None:
+    rig = load_config().rig
+    scale = EncoderScale.from_rig(rig)
+    finer = scale.rad_per_load_count / scale.rad_per_motor_count
+    expected = rig.plant.belt_ratio * rig.encoders.motor_counts_per_rev / rig.encoders.load_counts_per_rev
+    assert finer == pytest.approx(expected)
+    table2 = EncoderScale(2000, 2000, 60 / 16)
+    assert table2.rad_per_load_count / table2.rad_per_motor_count == pytest.approx(3.75)
+    assert table2.motor_counts(2 * math.pi + 1e-9) == 7500, "one flywheel turn = 3.75 motor turns"
+    assert table2.load_counts(2 * math.pi + 1e-9) == 2000
+
+
+@SETTINGS
+@given(n=st.integers(-(1 << 22), 1 << 22), frac=st.floats(1e-6, 1 - 1e-6))
+def test_encoder_scale_floor_semantics(n: int, frac: float) -> None:
+    scale = EncoderScale(2000, 2000, 3.75)
+    assert scale.motor_counts((n + frac) * scale.rad_per_motor_count) == n
+    assert scale.load_counts((n + frac) * scale.rad_per_load_count) == n
+    assert scale.theta(n) == pytest.approx(n * scale.rad_per_motor_count)
+
+
+def test_encoder_scale_count_edges_round_trip() -> None:
+    scale = EncoderScale(2000, 2000, 3.75)
+    assert all(scale.motor_counts(scale.theta(n)) == n for n in range(-5000, 5000))
+    assert all(scale.load_counts(scale.q(n)) == n for n in range(-5000, 5000))

@@ -1,0 +1,73 @@
+"""``sea-hil sim`` in-process on a python-can virtual channel (completion only, never timing)."""
+
+from __future__ import annotations
+
+import argparse
+import threading
+import time
+
+import can
+
+from sea_hil.config import load_config
+from sea_hil.protocol import Codec, EncoderFeedback, Endpoint, Received, Sync
+from sea_hil.sim_cli import configure_parser, run
+
+
+def _args(*argv: str) -> argparse.Namespace:
+    parser = argparse.ArgumentParser()
+    configure_parser(parser)
+    return parser.parse_args(list(argv))
+
+
+def _drive(channel: str, done: threading.Event) -> set[int]:
+    ep = Endpoint(Codec(load_config().rig.bus.axis))
+    bus = can.Bus(interface="virtual", channel=channel)
+    got: set[int] = set()
+    try:
+        k = 0
+        while not done.is_set() and len(got) < 5:
+            bus.send(ep.make(Sync(k)))
+            k += 1
+            m = bus.recv(timeout=0.1)
+            while m is not None:
+                r = ep.codec.decode(m)
+                if isinstance(r, Received) and isinstance(r.payload, EncoderFeedback):
+                    got.add(r.payload.sync_echo)
+                m = bus.recv(timeout=0)
+    finally:
+        bus.shutdown()
+    return got
+
+
+def _run_sim(*extra: str) -> tuple[int, set[int]]:
+    channel = f"sim-cli-{time.monotonic_ns()}"
+    args = _args("--bus", f"virtual:{channel}", "--duration", "3", "--quiet", "--scenario", "impulse", *extra)
+    result: dict[str, int] = {}
+    t = threading.Thread(target=lambda: result.setdefault("rc", run(args)))
+    t.start()
+    time.sleep(0.3)  # let the rig open its bus (no timing is asserted)
+    done = threading.Event()
+    got = _drive(channel, done)
+    done.set()
+    t.join(timeout=30)
+    assert not t.is_alive()
+    return result["rc"], got
+
+
+def test_sim_answers_sync_in_real_time():
+    rc, got = _run_sim()
+    assert rc == 0 and len(got) >= 5
+
+
+def test_sim_answers_sync_in_lockstep():
+    rc, got = _run_sim("--lockstep", "--set", "rig.encoders.noise_counts=0.5")
+    assert rc == 0 and len(got) >= 5
+
+
+def test_bad_override_is_a_config_error():
+    import pytest
+
+    from sea_hil.config import ConfigError
+
+    with pytest.raises(ConfigError, match="noise_counts"):
+        run(_args("--bus", "virtual:x", "--duration", "0.1", "--set", "rig.encoders.noise_counts=-1"))

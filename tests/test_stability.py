@@ -1,0 +1,28 @@
+"""The discrete-time check accepts the defaults and rejects a known-unstable gain set."""
+
+import pytest
+
+from sea_hil.config import ConfigError, load_config
+from sea_hil.controller import SafetyController
+from sea_hil.stability import analyse, check_stability
+
+
+def test_defaults_accepted_with_margin():
+    cfg = load_config()
+    report = check_stability(cfg)
+    assert report.ok
+    nominal = report.points[0]
+    assert nominal.radius < 1 - cfg.controller.stability_margin
+
+
+def test_naive_gains_rejected_with_radius_and_mode():
+    cfg = load_config(overrides=["controller.torque_loop.kp=2.0", "controller.torque_loop.kd=0.01"])
+    assert analyse(cfg).points[0].radius > 1.0
+    with pytest.raises(ConfigError, match=r"spectral radius 1\.\d+.*offending mode"):
+        SafetyController(cfg)
+
+
+def test_free_load_is_marginal_not_rejected():
+    report = analyse(load_config())
+    stop = next(p for p in report.points if p.name == "category-1 stop")
+    assert stop.ok and stop.radius == pytest.approx(1.0, abs=1e-6)  # K = 0: rigid-body mode of the load

@@ -1,0 +1,202 @@
+"""The supervisor's state machine and watchdog verdicts, on their own (pure, no bus)."""
+
+from __future__ import annotations
+
+import pytest
+
+from sea_hil.config import load_config
+from sea_hil.supervisor import STOP_CATEGORY, Observation, Reason, State, Supervisor
+
+HEARTBEAT = 0.1
+
+
+@pytest.fixture()
+def config():
+    return load_config()
+
+
+def running(config, overrides=()) -> Supervisor:
+    if overrides:
+        config = load_config(overrides=overrides)
+    sup = Supervisor(config, HEARTBEAT)
+    sup.start_bringup(0.0)
+    sup.bringup_complete(0.0)
+    assert sup.state is State.RUNNING
+    return sup
+
+
+def test_normal_lifecycle_and_reasons(config):
+    sup = Supervisor(config, HEARTBEAT)
+    assert sup.state is State.INIT
+    assert sup.start_bringup(0.0).state is State.BRINGUP
+    d = sup.bringup_complete(0.1)
+    assert d.state is State.RUNNING and d.torque_enabled and d.changed
+    d = sup.step(Observation(t=0.105))
+    assert d.state is State.RUNNING and not d.changed
+    d = sup.trip(1.0, Reason.END_OF_RUN, "end of run")
+    assert d.state is State.SAFE and not d.torque_enabled and d.stop_category == 0
+    assert [s for _, s, _, _ in sup.transitions] == [State.BRINGUP, State.RUNNING, State.SAFE]
+    assert all(text for *_, text in sup.transitions)
+
+
+def test_missed_samples_are_bridged_up_to_the_limit_then_category_0(config):
+    sup = running(config)
+    limit = config.supervisor.max_missed_samples
+    dt = config.rig.period
+    for i in range(limit):
+        d = sup.step(Observation(t=(i + 1) * dt, feedback_ok=False))
+        assert d.state is State.RUNNING, f"missed sample {i + 1} of {limit} must be bridged"
+    d = sup.step(Observation(t=(limit + 1) * dt, feedback_ok=False))
+    assert d.state is State.SAFE and d.reason is Reason.FEEDBACK_LOST and d.stop_category == 0
+    assert not d.torque_enabled
+
+
+def test_a_valid_sample_resets_the_missed_count(config):
+    sup = running(config)
+    dt = config.rig.period
+    t = 0.0
+    for _ in range(10):
+        for _ in range(config.supervisor.max_missed_samples):
+            t += dt
+            assert sup.step(Observation(t=t, feedback_ok=False)).state is State.RUNNING
+        t += dt
+        assert sup.step(Observation(t=t)).state is State.RUNNING
+
+
+@pytest.mark.parametrize(("obs_kwargs", "reason"), [
+    ({"heartbeat_age": 0.31, "heartbeat_node": "ENCODER"}, Reason.HEARTBEAT_LOST),
+    ({"amp_fault": True}, Reason.AMPLIFIER_FAULT),
+    ({"rejected_commands_delta": 1}, Reason.AMPLIFIER_REJECTED_COMMANDS),
+    ({"amp_enabled": False}, Reason.AMPLIFIER_NOT_ENABLED),
+    ({"emergency": "emergency from AMPLIFIER"}, Reason.EMERGENCY),
+    ({"bus_error": "send failed"}, Reason.BUS_ERROR),
+    ({"stalled": True}, Reason.STALL),
+    ({"encoder_error": True}, Reason.ENCODER_ERROR),
+    ({"tau": 5.0}, Reason.IMPLAUSIBLE_TORQUE),
+])
+def test_category_0_watchdogs(config, obs_kwargs, reason):
+    sup = running(config)
+    d = sup.step(Observation(t=0.005, **obs_kwargs))
+    assert d.state is State.SAFE and d.reason is reason and d.stop_category == 0
+    assert not d.torque_enabled and d.text
+
+
+def test_heartbeat_timeout_is_three_heartbeat_periods(config):
+    sup = running(config)
+    timeout = config.supervisor.heartbeat_timeout_periods * HEARTBEAT
+    assert sup.step(Observation(t=0.005, heartbeat_age=timeout * 0.99)).state is State.RUNNING
+    assert sup.step(Observation(t=0.010, heartbeat_age=timeout * 1.01)).state is State.SAFE
+
+
+def test_encoder_step_beyond_physical_speed_is_category_0(config):
+    sup = running(config)
+    dt = config.rig.period
+    max_step = config.supervisor.max_velocity * dt
+    assert sup.step(Observation(t=dt, q=0.0)).state is State.RUNNING
+    assert sup.step(Observation(t=2 * dt, q=0.9 * max_step)).state is State.RUNNING
+    d = sup.step(Observation(t=3 * dt, q=0.9 * max_step + 1.1 * max_step))
+    assert d.reason is Reason.IMPLAUSIBLE_ENCODER_STEP and d.state is State.SAFE
+
+
+def test_encoder_step_allowance_grows_over_bridged_samples(config):
+    sup = running(config)
+    dt = config.rig.period
+    max_step = config.supervisor.max_velocity * dt
+    sup.step(Observation(t=dt, q=0.0))
+    sup.step(Observation(t=2 * dt, feedback_ok=False))
+    # two periods elapsed since the last valid sample: 1.5 steps is physically possible
+    assert sup.step(Observation(t=3 * dt, q=1.5 * max_step)).state is State.RUNNING
+
+
+def test_consecutive_overruns_lead_to_a_controlled_stop(config):
+    sup = running(config)
+    n = config.supervisor.max_consecutive_overruns
+    dt = config.rig.period
+    for i in range(n - 1):
+        assert sup.step(Observation(t=(i + 1) * dt, overrun=True)).state is State.RUNNING
+    sup.step(Observation(t=n * dt, overrun=False))  # broken streak
+    for i in range(n - 1):
+        assert sup.step(Observation(t=(n + i + 1) * dt, overrun=True)).state is State.RUNNING
+    d = sup.step(Observation(t=2 * n * dt, overrun=True))
+    assert d.state is State.STOPPING and d.reason is Reason.LOOP_OVERRUN and d.stop_category == 1
+    assert d.torque_enabled and d.dissipative_stop
+
+
+def test_category_1_stop_runs_damping_only_then_torque_off(config):
+    sup = running(config)
+    d = sup.trip(1.0, Reason.ACTIVE_BEHAVIOUR, "active")
+    assert d.state is State.STOPPING and d.dissipative_stop and d.torque_enabled
+    dur = config.supervisor.category1_duration
+    d = sup.step(Observation(t=1.0 + dur * 0.5))
+    assert d.state is State.STOPPING
+    d = sup.step(Observation(t=1.0 + dur))
+    assert d.state is State.SAFE and not d.torque_enabled and d.reason is Reason.ACTIVE_BEHAVIOUR
+
+
+def test_category_0_during_a_controlled_stop_cuts_torque_at_once(config):
+    sup = running(config)
+    sup.trip(1.0, Reason.POWER_LIMIT, "power")
+    d = sup.step(Observation(t=1.005, amp_fault=True))
+    assert d.state is State.SAFE and d.reason is Reason.AMPLIFIER_FAULT and d.stop_category == 0
+
+
+def test_energy_limit_exceeded_for_longer_than_allowed_is_category_1(config):
+    sup = running(config)
+    sup_cfg = config.supervisor
+    e_max = config.controller.safety.energy_max
+    above = e_max * (1 + sup_cfg.energy_margin) * 1.01
+    dt = config.rig.period
+    t = 0.0
+    steps = round(sup_cfg.energy_violation_time / dt)
+    for _ in range(steps):
+        t += dt
+        assert sup.step(Observation(t=t, E_p=above)).state is State.RUNNING
+    t += dt
+    d = sup.step(Observation(t=t, E_p=above))
+    assert d.state is State.STOPPING and d.reason is Reason.ENERGY_LIMIT
+
+
+def test_short_limit_excursions_are_tolerated(config):
+    sup = running(config)
+    p_max = config.controller.safety.power_max
+    dt = config.rig.period
+    above = p_max * 3
+    t = 0.0
+    for _ in range(20):
+        for _ in range(10):  # 50 ms above, well below energy_violation_time
+            t += dt
+            sup.step(Observation(t=t, P_act=above))
+        t += dt
+        sup.step(Observation(t=t, P_act=0.0))
+    assert sup.state is State.RUNNING
+
+
+def test_energy_watchdog_is_off_without_modulation(config):
+    sup = running(config, ["controller.safety.modulation=off"])
+    t = 0.0
+    for _ in range(400):
+        t += config.rig.period
+        sup.step(Observation(t=t, E_p=0.7, P_act=3.3))
+    assert sup.state is State.RUNNING
+
+
+def test_active_behaviour_stops(config):
+    sup = running(config)
+    d = sup.step(Observation(t=0.005, active=True))
+    assert d.state is State.STOPPING and d.reason is Reason.ACTIVE_BEHAVIOUR
+
+
+def test_safe_is_latched_until_an_explicit_reset_with_the_cause_gone(config):
+    sup = running(config)
+    sup.step(Observation(t=0.005, amp_fault=True))
+    for i in range(10):
+        assert sup.step(Observation(t=0.01 + i * 0.005)).state is State.SAFE
+    assert sup.reset(0.1, cause_gone=False).state is State.SAFE
+    d = sup.reset(0.2, cause_gone=True)
+    assert d.state is State.BRINGUP and d.reason is Reason.RESET
+
+
+def test_every_fault_reason_has_a_stop_category():
+    for reason in Reason:
+        if reason.value >= 10:
+            assert reason in STOP_CATEGORY, reason

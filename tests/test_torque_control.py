@@ -1,0 +1,47 @@
+"""Eq. (9), feed-forward (11)/(14)/(15), current conversion and clamping."""
+
+import pytest
+
+from sea_hil.config import load_config
+from sea_hil.torque_control import TorqueController
+
+CFG = load_config()
+k, B, M = 0.551, 1.02e-3, 1.37e-3
+
+
+def test_eq9():
+    tc = TorqueController(CFG.rig, CFG.controller)
+    tc.kp, tc.kd, tc.ff_scale = 2.0, 0.1, 1.0
+    assert tc.motor_torque(0.5, 0.2, 1.0, 0.5, 0.3) == pytest.approx(2 * 0.3 + 0.1 * 0.5 + 0.3)
+
+
+def test_cascaded_with_K_equal_k_reduces_to_eq14_and_eq15():
+    tc = TorqueController(CFG.rig, CFG.controller)
+    D, e, ed, edd, eddd, qr_dd, qr_4 = 0.04, 0.3, -0.2, 1.5, -4.0, 2.0, 7.0
+    q_dd = qr_dd - edd
+    tau_ref = k * e + D * ed + M * qr_dd
+    ff = tc.feedforward(k, D, tau_ref, edd, eddd, q_dd, qr_dd, qr_4)
+    eq14 = B / k * (D * eddd + M * qr_4) + B * qr_dd + tau_ref
+    assert ff == pytest.approx(eq14)
+    tc.intrinsic = True
+    assert tc.feedforward(k, D, tau_ref, edd, eddd, q_dd, qr_dd, qr_4) == pytest.approx(eq14)
+    q, qd, qddd = 0.4, 1.0, 3.0  # regulation: eq. (15)
+    tau_ref = -k * q - D * qd
+    eq15 = -B / k * D * qddd - D * qd - k * q
+    assert tc.feedforward(k, D, tau_ref, 0.0, -qddd, 0.0, 0.0, 0.0) == pytest.approx(eq15)
+
+
+def test_eq11_hand_value():
+    tc = TorqueController(CFG.rig, CFG.controller)
+    K, D, edd, eddd, q_dd, qr_dd, qr_4, tau_ref = 0.2755, 0.04, 1.0, 2.0, -0.5, 0.5, 3.0, 0.1
+    want = B * q_dd + B / k * (K * edd + D * eddd + M * qr_4) + tau_ref
+    assert tc.feedforward(K, D, tau_ref, edd, eddd, q_dd, qr_dd, qr_4) == pytest.approx(want)
+
+
+def test_current_and_clamp():
+    tc = TorqueController(CFG.rig, CFG.controller)
+    per_amp = 3.75 * 0.0302
+    assert tc.current(0.1) == (pytest.approx(0.1 / per_amp), 0.1, False)
+    i, tau_m, sat = tc.current(5.0)
+    assert (i, sat) == (10.0, True) and tau_m == pytest.approx(10.0 * per_amp)
+    assert tc.current(-5.0)[0] == -10.0
