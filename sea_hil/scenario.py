@@ -22,8 +22,6 @@ into :class:`ScenarioConfig` by :func:`load_scenario`, the only function here th
 Units: s, rad, rad/s, Nm, Nm/rad, Nm s/rad.
 """
 
-# ruff: noqa: RUF009  -- config.param() returns a dataclasses.field, as in sea_hil/config.py
-
 from __future__ import annotations
 
 import enum

@@ -47,8 +47,12 @@ def _hold_position(sc, t, stiffness_to_ground):
 def test_paper_pull_release_timeline(rig):
     sc = load_scenario("paper-pull-release")
     K = 0.5 * rig.plant.spring_stiffness  # the controller's nominal K = k/2
-    assert _hold_position(sc, 4.4, K) == pytest.approx(2.0, abs=0.1)
-    assert _hold_position(sc, 9.6, K) == pytest.approx(-2.0, abs=0.1)
+    # "approx. +-2 rad", storing the paper's ~0.7 J (0.66 Nm) against K = k/2 without modulation
+    for t, sign in ((4.4, 1.0), (9.6, -1.0)):
+        q = _hold_position(sc, t, K)
+        assert sign * q == pytest.approx(2.2, abs=0.25)
+        assert 0.5 * K * q * q == pytest.approx(0.7, abs=0.05)
+        assert K * abs(q) == pytest.approx(0.66, abs=0.05)
     assert sc.hand_position(4.52) is None and sc.hand_position(9.72) is None
     assert sc.hand_position(0.5) is None and sc.hand_position(12.0) is None
     # the hand pulls against K = k/2 with about K * 2 rad (paper: 0.66 Nm without modulation)
@@ -56,9 +60,9 @@ def test_paper_pull_release_timeline(rig):
     assert sc.external_torque(4.4, q_hold, 0.0) == pytest.approx(K * q_hold, rel=1e-9)
     assert sc.external_torque(4.6, q_hold, 0.0) == 0.0
     four = load_scenario("paper-pull-release-4rad")
-    assert _hold_position(four, 4.4, K) == pytest.approx(2.0, abs=0.1)
-    assert _hold_position(four, 19.0, K) == pytest.approx(4.0, abs=0.15)
-    assert _hold_position(four, 24.0, K) == pytest.approx(-4.0, abs=0.15)
+    assert _hold_position(four, 4.4, K) == pytest.approx(_hold_position(sc, 4.4, K))
+    assert _hold_position(four, 19.0, K) == pytest.approx(3.85, abs=0.15)  # "almost 4 rad"
+    assert _hold_position(four, 24.0, K) == pytest.approx(-3.85, abs=0.15)
     assert four.hand_position(14.9) is None and four.hand_position(25.0) is None
 
 
@@ -70,8 +74,8 @@ def test_hand_moves_the_free_plant_without_jerks(rig):
     for i in range(round(4.4 / plant.dt)):
         s = plant.step(s, 0.0, sc, i * plant.dt)
         peak = max(peak, abs(s.q_dot))
-    assert s.q == pytest.approx(2.0, abs=0.01)
-    assert peak < 5.0  # smooth hand path (2 rad in 1.5 s, peak 2.46 * 2 / 1.5 = 3.3 rad/s)
+    assert s.q == pytest.approx(sc.config.hand.grabs[0].target, abs=0.01)
+    assert peak < 5.0  # smooth hand path (2.3 rad in 1.5 s, peak 2.46 * 2.3 / 1.5 = 3.8 rad/s)
 
 
 def test_free_release_starts_displaced_without_hand(rig):
