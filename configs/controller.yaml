@@ -11,15 +11,16 @@ safety:
   power_max: 0.25              # P_act^max, W (Sec. IV)
   dissipative_damping: 0.04    # Nm s/rad, D of the strictly dissipative mode (E_max = P_max = 0, K = 0)
   allow_unsafe_table1_combination: false
-torque_loop:                   # chosen with sea_hil.stability (docs/controller.md); kp 2, kd 0.01 is unstable
-  kp: 0.0                      # Nm/Nm: the feed-forward tau_ff = tau* already gives unit gain on the error
-  kd: 0.06                     # s: damps the motor/spring mode; the largest radius margin found at 200 Hz
+torque_loop:                   # chosen with sea_hil.stability, docs/controller.md (kp 2, kd 0.01 is unstable)
+  kp: 3.5                      # Nm/Nm: torque-error bandwidth sqrt(k (1 + kp) / B) = 7.8 Hz
+  kd: 0.23                     # s: damps that motor/spring mode (and stays stable at D_max of eq. 19)
   feedforward_scale: 1.0       # 1 = the full feed-forward of eq. (11)
   higher_derivatives: false    # the paper neglects q_dd, q_ddd (Sec. IV)
 estimator:
-  velocity_cutoff: 100.0       # Hz; delay h/2 + h(1-a)/a = 3.0 ms at 200 Hz
+  velocity_cutoff: 100.0       # Hz; delay h/2 + h(1-a)/a = 2.7 ms at 200 Hz
 monitor:
   window: 1.0                  # s, sliding window of the behaviour classifier
-  tolerance: 1.0e-3            # J
-stability_margin: 0.005        # require closed-loop spectral radius < 0.995 (0.02 is not reachable
-                               # at 200 Hz with K = k/2, zeta = 1: best found 0.9906, docs/controller.md)
+  tolerance: 5.0e-3            # J: quantisation of the balance at rest (1 count of each encoder)
+  relative_tolerance: 0.05     # + 5 % of the energy exchanged in the window (current-loop lag)
+stability_margin: 0.01         # require closed-loop spectral radius < 0.99 at every operating point,
+                               # the modulation's extremes included (worst: 0.989 at K nominal, D_max)

@@ -12,3 +12,4 @@ max_torque: 3.0                # Nm, largest believable spring torque (plausibil
 category1_duration: 1.0        # s of damping-only (K = 0) control before torque off
 category1_damping: 0.04        # Nm s/rad during the category 1 stop
 bringup_timeout: 2.0           # s to wait for each bring-up step
+post_stop_observation: 0.25    # s of Sync with torque off after the stop: the log shows its effect

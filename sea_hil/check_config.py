@@ -23,7 +23,7 @@ def run(args: argparse.Namespace) -> int:
           f"transport {report.transport_delay * 1e3:.2f} ms "
           f"(+ zero-order hold), current loop lag {report.current_lag * 1e3:.2f} ms")
     for p in report.points:
-        verdict = "ok" if p.ok else ("ADVISORY: not stable with margin" if p.advisory else "UNSTABLE")
+        verdict = "ok" if p.ok else "UNSTABLE"
         print(f"\n[{p.name}] K = {p.K:.4g} Nm/rad, D = {p.D:.4g} Nm s/rad: spectral radius {p.radius:.4f}, "
               f"loop modes {p.loop_radius:.4f}, margin {1.0 - p.loop_radius:+.4f} -> {verdict}")
         for m in p.modes if args.all_modes else p.modes[:6]:

@@ -21,7 +21,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "experiment": ("sea_hil.experiment", "reproduce the paper's Sec. IV experiment and write a report"),
     "run": ("sea_hil.run", "run a scenario with the safety controller and supervisor"),
     "sim": ("sea_hil.sim_cli", "run the virtual rig alone on a CAN bus"),
-    "check-config": ("sea_hil.check_config", "validate the configs and print the closed-loop stability margin"),
+    "check-config": ("sea_hil.check_config",
+                     "validate the configs and print the closed-loop stability margin"),
     "frames": ("sea_hil.frames", "print one control cycle of protocol frames, byte by byte"),
     "inspect": ("sea_hil.logtools.inspect", "summarise an MCAP log and check it is complete"),
     "recover": ("sea_hil.logtools.recover", "rebuild a valid MCAP from a crashed run's .mcap.part"),
@@ -34,7 +35,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
 def add_config_args(parser: argparse.ArgumentParser) -> None:
     """``--config-dir`` and repeatable ``--set key.path=value``."""
     parser.add_argument("--config-dir", type=Path, default=CONFIG_DIR,
-                        help="directory with rig.yaml, controller.yaml, supervisor.yaml (default: %(default)s)")
+                        help="directory with rig.yaml, controller.yaml, supervisor.yaml "
+                             "(default: %(default)s)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override a config value, e.g. --set rig.plant.friction.load_viscous=0")
 

@@ -193,7 +193,8 @@ class PlantConfig:
     spring_stiffness: float = param(unit="Nm/rad", gt=0.0, le=1e4, doc="k")
     load_inertia: float = param(unit="kg m^2", gt=0.0, le=10.0, doc="M")
     motor_inertia: float = param(unit="kg m^2", gt=0.0, le=10.0, doc="B, motor + flywheel at the flywheel")
-    belt_ratio: float = param(unit="-", gt=0.0, le=100.0, doc="speed reduction motor shaft -> flywheel (60/16)")
+    belt_ratio: float = param(unit="-", gt=0.0, le=100.0,
+                              doc="speed reduction motor shaft -> flywheel (60/16)")
     friction: FrictionConfig = param()
     integration_step: float = param(
         2.5e-4, unit="s", gt=0.0, le=0.01,
@@ -329,6 +330,8 @@ class MonitorConfig:
 
     window: float = param(unit="s", gt=0.0, le=60.0, doc="sliding window of the classifier")
     tolerance: float = param(unit="J", ge=0.0, le=10.0, doc="energy below which the balance counts as equal")
+    relative_tolerance: float = param(0.0, unit="-", ge=0.0, le=1.0,
+                                      doc="added tolerance per J exchanged through the ports in the window")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -358,12 +361,16 @@ class SupervisorConfig:
                                       doc="wait for this cycle's feedback up to this fraction of a period")
     energy_margin: float = param(0.10, unit="-", ge=0.0, le=10.0, doc="relative margin above E_max / P_max")
     energy_violation_time: float = param(0.5, unit="s", ge=0.0, le=60.0)
-    stop_active_behaviour: bool = param(True, doc="category 1 stop when the monitor observes active behaviour")
+    stop_active_behaviour: bool = param(True,
+                                        doc="category 1 stop when the monitor observes active behaviour")
     max_velocity: float = param(unit="rad/s", gt=0.0, doc="plausibility: fastest believable encoder speed")
     max_torque: float = param(unit="Nm", gt=0.0, doc="plausibility: largest believable spring torque")
-    category1_duration: float = param(1.0, unit="s", gt=0.0, le=60.0, doc="damping-only phase before torque off")
+    category1_duration: float = param(1.0, unit="s", gt=0.0, le=60.0,
+                                      doc="damping-only phase before torque off")
     category1_damping: float = param(unit="Nm s/rad", ge=0.0, doc="D during the category 1 stop (K = 0)")
     bringup_timeout: float = param(2.0, unit="s", gt=0.0, le=60.0)
+    post_stop_observation: float = param(0.25, unit="s", ge=0.0, le=60.0,
+                                         doc="Sync with torque off after a stop: the log shows its effect")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -12,9 +12,10 @@ stability check (:mod:`sea_hil.stability`) and refuses an unstable configuration
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-from sea_hil.config import Config
+from sea_hil.config import Config, SafetyMode
 from sea_hil.estimator import StateEstimator
 from sea_hil.impedance import ImpedanceLaw, virtual_energy
 from sea_hil.monitor import ACTIVE, EnergyMonitor, storage
@@ -32,6 +33,10 @@ class Sample:
     load_counts: int  # unwrapped load encoder counts
     valid: bool = True  # False: feedback missing/stale/corrupt -> bridged (extrapolated)
     reference: Reference = REGULATION
+    #: s after the previous sample at which the previous command took effect at the amplifier
+    #: (0 with the lockstep virtual rig; the bus and compute latency on a real rig). The monitor
+    #: accounts the period just ended with the command before it for that long.
+    latency: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,6 +73,8 @@ class ControlOutput:
     q_ddot: float = 0.0  # estimated load acceleration (0 without higher derivatives), rad/s^2
     tau_ff: float = 0.0  # feed-forward of (11)/(14) before feedforward_scale, Nm
     balance: float = 0.0  # monitor: V(t1) - V(t0) - supplied energy over the window, J
+    energy_max: float = math.nan  # E_p^max in force, J (NaN without modulation)
+    power_max: float = math.nan  # P_act^max in force, W (NaN without modulation)
 
 
 class SafetyController:
@@ -85,13 +92,32 @@ class SafetyController:
         self.impedance = ImpedanceLaw(rig, ctrl, config.supervisor.category1_damping)
         self.torque = TorqueController(rig, ctrl)
         self.monitor = EnergyMonitor(rig, ctrl.monitor)
-        self._tau_m_applied = 0.0
+        self._period = rig.period
+        self._lag = rig.amplifier.current_time_constant
+        modulated = ctrl.safety.modulation is SafetyMode.ON
+        self._energy_max = ctrl.safety.energy_max if modulated else math.nan
+        self._power_max = ctrl.safety.power_max if modulated else math.nan
+        self._tau_m_applied = 0.0  # command of the previous cycle (Nm)
+        self._tau_m_before = 0.0  # command of the cycle before that (Nm)
+
+    def _old_share(self, latency: float) -> float:
+        """Share of the period just ended during which the older command still acted.
+
+        The mean flywheel torque over the period is ``u_prev + share (u_before - u_prev)``: the
+        command before the previous one acts until the previous one arrives ``latency`` s into the
+        period, then the torque follows the current loop's first-order lag (time constant T) to
+        the previous command: ``share = (latency + T (1 - exp(-(h - latency) / T))) / h``.
+        """
+        h = self._period
+        d = min(max(latency, 0.0), h)
+        lag = self._lag
+        return (d + (lag * (1.0 - math.exp(-(h - d) / lag)) if lag > 0.0 else 0.0)) / h
 
     def reset(self) -> None:
         """Back to the state after construction (no history, no energy integrals)."""
         self.estimator.reset()
         self.monitor.reset()
-        self._tau_m_applied = 0.0
+        self._tau_m_applied = self._tau_m_before = 0.0
 
     def step(self, sample: Sample, *, stop: bool = False) -> ControlOutput:
         """One cycle; ``stop=True`` is the category-1 stop: K = 0, D = category1_damping."""
@@ -113,9 +139,10 @@ class SafetyController:
             ref.q_ddot, ref.q_dddot, ref.q_ddddot, self._M)
         current, tau_m, saturated = self.torque.current(tau_m_req)
 
-        applied = self._tau_m_applied  # the previous command acts during the period just ended
+        applied = self._tau_m_applied + self._old_share(sample.latency) * (
+            self._tau_m_before - self._tau_m_applied)
         behaviour = self.monitor.update(theta, q, tau, applied, sample.valid)
-        self._tau_m_applied = tau_m
+        self._tau_m_before, self._tau_m_applied = self._tau_m_applied, tau_m
         mon = self.monitor
         return ControlOutput(
             t=sample.t, q=q, q_dot=q_dot, theta=theta, theta_dot=theta_dot,
@@ -129,4 +156,5 @@ class SafetyController:
             behaviour=behaviour, active=behaviour is ACTIVE,
             saturated=saturated, bridged=not sample.valid,
             q_ddot=q_ddot, tau_ff=tau_ff, balance=mon.balance(),
+            energy_max=self._energy_max, power_max=self._power_max,
         )

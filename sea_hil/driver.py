@@ -226,6 +226,7 @@ class Driver:
         self._cycle = 0
         self.stall: StallWatchdog | None = None
         self.last_output: ControlOutput | None = None
+        self._command_latency = 0.0  # s after its sample at which the last command was sent
         self._set_filters()
 
     # ------------------------------------------------------------------ bus plumbing
@@ -513,6 +514,9 @@ class Driver:
                 self._command(decision, output)
                 compute_s = time.perf_counter() - t_compute
                 t_sent = self.clock.now()
+                # When this command takes effect, as seen from this cycle's sample (the lockstep
+                # rig applies it from the start of the next period).
+                self._command_latency = 0.0 if self.lockstep else t_sent - scheduled
                 self._host_heartbeat()
                 if self.stall is not None:
                     self.stall.feed()
@@ -544,6 +548,7 @@ class Driver:
                 if on_status is not None:
                     on_status(k, output, decision, woke - scheduled)
                 k += 1
+            self._observe_after_stop(t_start + k * period)
         finally:
             if self.stall is not None:
                 self.stall.disarm()
@@ -562,6 +567,21 @@ class Driver:
         summary.transitions = [(t, s.value, r.name, txt) for t, s, r, txt in self.supervisor.transitions]
         return summary
 
+    def _observe_after_stop(self, t_next: float) -> None:
+        """Keep the cycle going with torque off for ``post_stop_observation`` s (frames logged)."""
+        period = self.period
+        n = round(self.config.supervisor.post_stop_observation / period)
+        for i in range(n):
+            scheduled = t_next + i * period
+            self.clock.sleep_until(scheduled)
+            self._cycle += 1
+            self.send(Sync(self._cycle))
+            self._drain(scheduled + self.config.supervisor.feedback_deadline * period)
+            self.send(AmpCommand(current=0.0, enable=False, sync_echo=self._cycle))
+            self._host_heartbeat()
+            if self.stall is not None:
+                self.stall.feed()
+
     def _step(self, t: float, fb: EncoderFeedback | None, st: AmpStatus | None,
               decision: Decision, overrun: bool) -> tuple[ControlOutput, Observation]:
         """Controller and observation for one cycle (pure core calls)."""
@@ -571,7 +591,7 @@ class Driver:
         else:
             motor, load = self.motor_unwrap.value, self.load_unwrap.value
         sample = Sample(t=t, motor_counts=motor, load_counts=load, valid=fb is not None,
-                        reference=self.reference(t))
+                        reference=self.reference(t), latency=self._command_latency)
         output = self.controller.step(sample, stop=decision.dissipative_stop)
         now = self.clock.now()
         hb_node, hb_age = "", 0.0

@@ -178,11 +178,13 @@ def write_report(out: Path, config: Config, results: dict[str, tuple[Case, RunRe
         ("peak actuation power after release (measured)", "P_act", lambda x: f"{x.P_act_peak:.3f} W"),
     ]
     for label, key, fmt in rows:
-        lines.append(f"| {label} | {PAPER['off'][key]} | {fmt(m['off'])} | {PAPER['on'][key]} | {fmt(m['on'])} |")
+        off, on = PAPER["off"][key], PAPER["on"][key]
+        lines.append(f"| {label} | {off} | {fmt(m['off'])} | {on} | {fmt(m['on'])} |")
     lines += [
         f"| time with E_p > E_max | - | {m['off'].time_above_E:.3f} s | - | {m['on'].time_above_E:.3f} s |",
         f"| time with P_act > P_max (true / measured) | - | {m['off'].time_above_P_true:.3f} / "
-        f"{m['off'].time_above_P:.3f} s | - | {m['on'].time_above_P_true:.3f} / {m['on'].time_above_P:.3f} s |",
+        f"{m['off'].time_above_P:.3f} s | - | {m['on'].time_above_P_true:.3f} / "
+        f"{m['on'].time_above_P:.3f} s |",
         f"| longest excursion above P_max (true / measured) | - | {m['off'].longest_P_excursion_true:.3f} / "
         f"{m['off'].longest_P_excursion:.3f} s | \"briefly\" | {m['on'].longest_P_excursion_true:.3f} / "
         f"{m['on'].longest_P_excursion:.3f} s |",
@@ -257,8 +259,8 @@ def run(args: argparse.Namespace) -> int:
             progress_done = f"\r  run {i}/{len(CASES)} {case.title:<34} done: {result.summary.cycles} cycles"
             sys.stderr.write(progress_done.ljust(80) + "\n")
         if not result.ok or result.log_path is None:
-            print(f"sea-hil experiment: run '{case.key}' failed: {result.bringup_error or result.summary.reason}"
-                  f" {result.summary.reason_text}", file=sys.stderr)
+            why = result.bringup_error or f"{result.summary.reason} {result.summary.reason_text}"
+            print(f"sea-hil experiment: run '{case.key}' failed: {why}", file=sys.stderr)
             return 1
         metrics = analyse(result.log_path, config, scenario)
         figures = plot_log(result.log_path, out / f"figures-{case.key}")
@@ -266,7 +268,8 @@ def run(args: argparse.Namespace) -> int:
     assert config is not None
     report = write_report(out, config, results, args.short)
     m_off, m_on = results["off"][2], results["on"][2]
-    print(f"\nsea-hil experiment paper: done. Peak E_p off {m_off.E_p_peak:.3f} J / on {m_on.E_p_peak:.3f} J; "
+    print(f"\nsea-hil experiment paper: done. Peak E_p off {m_off.E_p_peak:.3f} J / "
+          f"on {m_on.E_p_peak:.3f} J; "
           f"peak P_act (true) off {m_off.P_act_true_peak:.2f} W / on {m_on.P_act_true_peak:.2f} W.")
     for text, ok, numbers in claims(m_off, m_on, config):
         print(f"  [{'ok' if ok else '!!'}] {text}: {numbers}")

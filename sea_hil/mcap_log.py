@@ -130,6 +130,8 @@ TOPICS: dict[str, TopicSpec] = {
             "tau_m": _f(_NUM, "motor torque command, Nm"),
             "current": _f(_NUM, "motor current command, A"),
             "q_ref": _f(_NUM, "reference position q*, rad"),
+            "bridged": _f(_BOOL, "no valid feedback this cycle: the state was extrapolated"),
+            "saturated": _f(_BOOL, "the current command was clamped to the amplifier limit"),
         })),
     "/safety/impedance": TopicSpec("sea_hil.Impedance", _object_schema(
         "sea_hil.Impedance", "rendered impedance and its modulation (eqs. 16-19), one per cycle", {
@@ -152,8 +154,10 @@ TOPICS: dict[str, TopicSpec] = {
             "E_act": _f(_NUM, "integral of P_act, J"),
             "E_con": _f(_NUM, "integral of P_con, J"),
             "behaviour": _f(_STR, "observed behaviour after eq. (2)"),
-            "energy_max": _f(_NUM, "configured E_p^max, J"),
-            "power_max": _f(_NUM, "configured P_act^max, W"),
+            "balance": _f(_NUM, "V(t1) - V(t0) - supplied energy over the monitor window, J (> 0: active)"),
+            "active": _f(_BOOL, "the monitor observes active behaviour"),
+            "energy_max": _f(_NUM, "E_p^max in force, J (null without modulation)"),
+            "power_max": _f(_NUM, "P_act^max in force, W (null without modulation)"),
         })),
     "/safety/supervisor": TopicSpec("sea_hil.Supervisor", _object_schema(
         "sea_hil.Supervisor", "supervisor state, on every change and at 1 Hz", {

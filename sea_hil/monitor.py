@@ -12,7 +12,11 @@ from velocity estimates, so the integrals carry no filter delay:
 * ``dE_act = (tau[n] + tau[n-1]) / 2 * (q[n] - q[n-1])`` (trapezoid).
 
 Classifier (eq. 2) over a sliding window of ``monitor.window`` seconds, tolerance
-``monitor.tolerance`` (J).  The balance ``b = V(t1) - V(t0) - int (P_con - P_act) dt`` uses a
+``tol = monitor.tolerance + monitor.relative_tolerance * exchanged`` (J), where ``exchanged`` is
+the energy that passed through both ports in the window: the work sums are exact for the
+zero-order-held torque but the current loop's lag and the encoders' quantisation make an error
+that grows with the energy exchanged (about 2 % of it on this rig in a hard braking transient).
+The balance ``b = V(t1) - V(t0) - int (P_con - P_act) dt`` uses a
 storage consistent with the work increments: V at the period midpoints (velocity
 ``(theta[n] - theta[n-1]) / h``, mean deflection), and the work sum shifted by half a period at
 both ends (second order in h).  Names, first match wins:
@@ -49,7 +53,7 @@ class EnergyMonitor:
     __slots__ = (
         "B", "E_act", "E_con", "_absorbed", "_count", "_exchanged", "_gap", "_h", "_head", "_n",
         "_q", "_released", "_ring_act", "_ring_s", "_ring_v", "_started", "_sum_s", "_tau",
-        "_tau_m_sum", "_theta", "k", "tol",
+        "_tau_m_sum", "_theta", "k", "rel_tol", "tol",
     )
 
     def __init__(self, rig: RigConfig, monitor: MonitorConfig) -> None:
@@ -57,6 +61,7 @@ class EnergyMonitor:
         self.k = rig.plant.spring_stiffness
         self._h = rig.period
         self.tol = monitor.tolerance
+        self.rel_tol = monitor.relative_tolerance
         self._n = max(1, round(monitor.window / self._h))
         size = self._n + 1
         self._ring_v = [0.0] * size  # midpoint storage per period
@@ -144,7 +149,7 @@ class EnergyMonitor:
         return self._ring_v[newest] - self._ring_v[oldest] - supplied
 
     def _classify(self) -> str:
-        tol = self.tol
+        tol = self.tol + self.rel_tol * self._exchanged
         b = self.balance()
         if b > tol:
             return ACTIVE

@@ -58,8 +58,9 @@ class Grab:
     """One pull of the hand: engage at ``start``, move from ``from_`` to ``target``, let go at ``release``."""
 
     start: float = param(unit="s", ge=0.0)
-    from_: float = param(0.0, unit="rad", ge=-100.0, le=100.0,
-                         doc="hand position at engagement (YAML key 'from')")
+    from_: float | None = param(None, unit="rad", ge=-100.0, le=100.0,
+                                doc="hand position at engagement (YAML key 'from'); "
+                                    "absent: where the load is when the hand closes on it")
     target: float = param(unit="rad", ge=-100.0, le=100.0)
     reach_time: float = param(1.0, unit="s", gt=0.0, le=60.0, doc="time to move from 'from' to target")
     release: float = param(unit="s", ge=0.0)
@@ -278,6 +279,7 @@ class Scenario:
         self._hand = hand
         self._grabs = tuple((g.start, g.from_, g.target, g.reach_time, g.release)
                             for g in (hand.grabs if hand else ()))
+        self._anchors: dict[int, float] = {}  # grab index -> q when a 'from'-less grab closed
         self._walls = tuple((w.position, w.side is WallSide.UPPER, w.stiffness, w.damping)
                             for w in config.walls)
         self._pulses = tuple((p.start, p.duration, p.torque, p.shape is PulseShape.HALF_SINE)
@@ -317,15 +319,27 @@ class Scenario:
             theta = s.theta
         else:
             theta = s.q + (s.spring_torque or 0.0) / rig.plant.spring_stiffness
+        self._anchors.clear()  # a new run: the hand has not touched the load yet
         return PlantState(theta=theta, theta_dot=s.theta_dot, q=s.q, q_dot=s.q_dot, current=0.0)
+
+    def _active_grab(self, t: float) -> int | None:
+        hand = self._hand
+        if hand is None:
+            return None
+        for i, (start, _p0, _p1, _reach, release) in enumerate(self._grabs):
+            if start <= t < release + hand.release_time:
+                return i
+        return None
 
     def hand_position(self, t: float) -> tuple[float, float, float] | None:
         """(weight 0..1, p, p_dot) of the hand at ``t``, or None when no hand touches the load."""
         hand = self._hand
         if hand is None:
             return None
-        for start, p0, p1, reach, release in self._grabs:
+        for i, (start, p0, p1, reach, release) in enumerate(self._grabs):
             if start <= t < release + hand.release_time:
+                if p0 is None:  # closes where the load is (target until it has touched the load)
+                    p0 = self._anchors.get(i, p1)
                 w = _smoothstep((t - start) / hand.engage_time)
                 if t > release:
                     w *= 1.0 - _smoothstep((t - release) / hand.release_time)
@@ -337,7 +351,10 @@ class Scenario:
         return None
 
     def hand_torque(self, t: float, q: float, q_dot: float) -> float:
-        """Torque of the hand on the load, Nm."""
+        """Torque of the hand on the load, Nm (a grab without ``from`` latches q when it starts)."""
+        i = self._active_grab(t)
+        if i is not None and self._grabs[i][1] is None and i not in self._anchors:
+            self._anchors[i] = q
         hp = self.hand_position(t)
         if hp is None:
             return 0.0

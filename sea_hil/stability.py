@@ -20,16 +20,17 @@ cannot drift from the implementation.  Encoder quantisation and amplifier satura
 Operating points: the nominal impedance, and for the modulated modes the extremes the
 modulation can command: K -> 0 (17) and D -> D_max = E_max K_nominal / (2 P_max), the largest D
 that (19) can produce (see :func:`sea_hil.impedance.max_modulated_damping`), the dissipative
-mode and the category-1 stop (K = 0, ``supervisor.category1_damping``).  The nominal point, the
-dissipative mode and the stop are enforced; the modulation's extremes are passed through
-transiently and are reported as advisory (a frozen-(K, D) test does not decide the stability
-of the time-varying loop).
+mode and the category-1 stop (K = 0, ``supervisor.category1_damping``).  Every point is
+enforced: the modulation really commands its extremes (briefly, just after a release), so the
+gains must be stable with margin there too.  A frozen-(K, D) test is necessary, not sufficient,
+for the time-varying loop; the closed-loop tests cover the transitions.
 
 Criterion: every mode must have ``|lambda| < 1 - controller.stability_margin``, except the two
 *rendered-impedance* modes (the pair of eigenvalues nearest to ``exp(s h)`` for the roots s of
 ``M s^2 + D s + K``): they are the behaviour asked for -- slow by design when K is small, a free
 load (``|lambda| = 1``) when K = 0 -- and may be as slow as that ideal impedance plus a quarter of
-the margin (:func:`rendered_mode_limit`), never unstable.
+the margin (:func:`rendered_mode_limit`), never unstable.  With K = 0 the load's position is
+free by design, so an eigenvalue at exactly 1 is that free mode and counts as rendered too.
 """
 
 from __future__ import annotations
@@ -77,7 +78,6 @@ class OperatingPoint:
     modes: tuple[Mode, ...]
     limit: float  # 1 - margin
     offending: Mode | None
-    advisory: bool = False  # frozen-time extreme of the modulation: reported, not enforced
 
     @property
     def radius(self) -> float:
@@ -107,7 +107,7 @@ class StabilityReport:
 
     @property
     def ok(self) -> bool:
-        return all(p.ok for p in self.points if not p.advisory)
+        return all(p.ok for p in self.points)
 
 
 def _plant_matrices(config: Config) -> tuple[np.ndarray, np.ndarray, list[str]]:
@@ -247,34 +247,31 @@ def _modes(config: Config, K: float, D: float) -> tuple[Mode, ...]:
         share = {name: 0.0 for name in names}
         for j, grp in enumerate(groups):
             share[grp] += float(participation[i, j])
-        modes.append(Mode(z, mag, freq, zeta, max(share, key=share.__getitem__), i in rendered))
+        free_load = K == 0.0 and abs(z - 1.0) < 1e-6
+        modes.append(Mode(z, mag, freq, zeta, max(share, key=share.__getitem__), i in rendered or free_load))
     modes.sort(key=lambda m: -m.magnitude)
     return tuple(modes)
 
 
-def operating_points(config: Config) -> list[tuple[str, float, float, bool]]:
-    """(name, K, D, advisory) the closed loop is analysed at, for the configured mode.
-
-    The modulation's extremes are *advisory*: K and D pass through them transiently, so a
-    frozen-(K, D) eigenvalue test is indicative, not a stability proof of the time-varying loop.
-    """
+def operating_points(config: Config) -> list[tuple[str, float, float]]:
+    """(name, K, D) the closed loop is analysed at, for the configured mode."""
     rig, ctrl, sup = config.rig, config.controller, config.supervisor
     M = rig.plant.load_inertia
     zeta = ctrl.impedance.damping_ratio
     K_nom = ctrl.impedance.nominal_stiffness_ratio * rig.plant.spring_stiffness
     D_nom = nominal_damping(K_nom, M, zeta)
     safety = ctrl.safety
-    points = [("nominal", K_nom, D_nom, False)]
+    points = [("nominal", K_nom, D_nom)]
     if safety.modulation is SafetyMode.ON:
         if safety.energy_max == 0.0 and safety.power_max == 0.0:
-            points = [("dissipative", 0.0, safety.dissipative_damping, False)]
+            points = [("dissipative", 0.0, safety.dissipative_damping)]
         else:
             D_max = max_modulated_damping(K_nom, safety.energy_max, safety.power_max, D_nom)
-            points.append(("K->0 (17), D_bar(0) (18)", 0.0, 0.0, True))
+            points.append(("K->0 (17), D_bar(0) (18)", 0.0, 0.0))
             if math.isfinite(D_max):
-                points.append(("K nominal, D_max (19)", K_nom, D_max, True))
-                points.append(("K->0 (17), D_max (19)", 0.0, D_max, True))
-    points.append(("category-1 stop", 0.0, sup.category1_damping, False))
+                points.append(("K nominal, D_max (19)", K_nom, D_max))
+                points.append(("K->0 (17), D_max (19)", 0.0, D_max))
+    points.append(("category-1 stop", 0.0, sup.category1_damping))
     return points
 
 
@@ -295,7 +292,7 @@ def analyse(config: Config) -> StabilityReport:
     ctrl, rig = config.controller, config.rig
     limit = 1.0 - ctrl.stability_margin
     result = []
-    for name, K, D, advisory in operating_points(config):
+    for name, K, D in operating_points(config):
         modes = _modes(config, K, D)
         offending = None
         rendered_limit = rendered_mode_limit(config, K, D)
@@ -304,7 +301,7 @@ def analyse(config: Config) -> StabilityReport:
             if bad:
                 offending = m
                 break
-        result.append(OperatingPoint(name, K, D, modes, limit, offending, advisory))
+        result.append(OperatingPoint(name, K, D, modes, limit, offending))
     return StabilityReport(
         rate=rig.control_rate, margin=ctrl.stability_margin,
         estimator_delay=velocity_delay(ctrl.estimator.velocity_cutoff, rig.period),
@@ -328,7 +325,7 @@ def check_stability(config: Config) -> StabilityReport:
             f"got {ctrl.impedance.nominal_stiffness_ratio!r}"))
     report = analyse(config)
     for p in report.points:
-        if p.offending is not None and not p.advisory:
+        if p.offending is not None:
             m = p.offending
             bound = ("> 1 (rendered mode unstable)" if m.rendered
                      else f">= {p.limit:.4f} (1 - stability_margin)")

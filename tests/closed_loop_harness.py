@@ -26,8 +26,10 @@ class Run:
     release_times: list[float]
 
 
-def run_scenario(config: Config, name: str = "paper-pull-release") -> Run:
-    """Sample at t_n -> controller -> current applied during [t_n+1, t_n+2) (one period late)."""
+def run_scenario(config: Config, name: str = "paper-pull-release", delay: int = 0) -> Run:
+    """Sample at t_n -> controller -> current applied during [t_n, t_n+1), as the virtual rig does
+    (zero-order hold, the command of cycle n acts until the next one); ``delay=1`` applies it one
+    period later, [t_n+1, t_n+2): the worst case of a real bus, as the stability check assumes."""
     rig = config.rig
     h = rig.period
     scenario = load_scenario(name)
@@ -36,15 +38,15 @@ def run_scenario(config: Config, name: str = "paper-pull-release") -> Run:
     scale = EncoderScale.from_rig(rig)
     ctrl = SafetyController(config)
     state = scenario.initial_state(rig)
-    applied = 0.0  # command acting during the current period
+    applied = 0.0  # with delay=1: the command acting during the current period
     outputs, truths = [], []
     for n in range(round(scenario.duration / h)):
         t = n * h
         truths.append(plant.truth(state, env, t))
         out = ctrl.step(Sample(t, scale.motor_counts(state.theta), scale.load_counts(state.q),
-                               reference=scenario.reference(t)))
+                               reference=scenario.reference(t), latency=delay * h))
         outputs.append(out)
-        state = plant.step(state, applied, env, t)
+        state = plant.step(state, out.current if delay == 0 else applied, env, t)
         applied = out.current
     releases = [g.release for g in scenario.config.hand.grabs] if scenario.config.hand else []
     return Run(outputs, truths, releases)

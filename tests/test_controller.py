@@ -1,5 +1,7 @@
 """SafetyController.step: record, stop mode, bridging, saturation."""
 
+import pytest
+
 from sea_hil.config import load_config
 from sea_hil.controller import SafetyController, Sample
 
@@ -16,7 +18,9 @@ def test_step_record_and_stop():
 
 def test_regulation_pulls_back():
     ctrl = SafetyController(load_config(overrides=["controller.safety.modulation=off"]))
-    ctrl.step(Sample(0.0, 0, 200))
-    out = ctrl.step(Sample(0.005, 0, 200))
-    assert out.tau_ref < 0 and out.current < 0  # q > 0 -> restoring torque
+    # Load 200 counts out with the spring relaxed (theta = q: 200 * 3.75 motor counts).
+    ctrl.step(Sample(0.0, 750, 200))
+    out = ctrl.step(Sample(0.005, 750, 200))
+    assert out.tau == pytest.approx(0.0, abs=1e-12)
+    assert out.tau_ref < 0 and out.current < 0  # q > 0 -> restoring torque: motor winds the spring back
     assert out.K_nominal == out.K

@@ -72,7 +72,7 @@ def test_clean_bringup_run_and_shutdown(tmp_path):
 
 
 def test_one_message_per_cycle_on_the_cycle_topics(tmp_path):
-    config, result, log = run(tmp_path, base_scenario())
+    _, result, log = run(tmp_path, base_scenario())
     n = result.summary.cycles
     for topic in ("/sea/state", "/safety/impedance", "/safety/energy", "/loop/timing"):
         assert len(log.messages(topic)) == n, topic
@@ -83,7 +83,7 @@ def test_lockstep_runs_are_deterministic(tmp_path):
     for i in range(2):
         d = tmp_path / str(i)
         d.mkdir()
-        _, result, log = run(d, base_scenario())
+        _, _, log = run(d, base_scenario())
         frames.append([(m["id"], m["data_hex"], m[LOG_TIME]) for m in log.messages("/can/rx")]
                       + [(m["id"], m["data_hex"], m[LOG_TIME]) for m in log.messages("/can/tx")])
     assert frames[0] == frames[1]

@@ -10,7 +10,7 @@ hand:
   engage_time: 0.05
   release_time: 0.005
   grabs:
-    - {start: 1.0, from: 0.0, target: 2.3, reach_time: 1.5, release: 4.5}
-    - {start: 6.0, from: 0.0, target: -2.3, reach_time: 1.5, release: 9.7}
-    - {start: 15.0, from: 0.0, target: 3.9, reach_time: 2.0, release: 19.5}
-    - {start: 20.5, from: 0.0, target: -3.9, reach_time: 2.0, release: 24.7}
+    - {start: 1.0, target: 2.3, reach_time: 1.5, release: 4.5}
+    - {start: 6.0, target: -2.3, reach_time: 1.5, release: 9.7}
+    - {start: 15.0, target: 3.9, reach_time: 2.0, release: 19.5}
+    - {start: 20.5, target: -3.9, reach_time: 2.0, release: 24.7}

@@ -13,5 +13,5 @@ hand:
   engage_time: 0.05      # s, grip tightens
   release_time: 0.005    # s, hand opens
   grabs:
-    - {start: 1.0, from: 0.0, target: 2.3, reach_time: 1.5, release: 4.5}
-    - {start: 6.0, from: 0.0, target: -2.3, reach_time: 1.5, release: 9.7}
+    - {start: 1.0, target: 2.3, reach_time: 1.5, release: 4.5}
+    - {start: 6.0, target: -2.3, reach_time: 1.5, release: 9.7}
