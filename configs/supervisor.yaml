@@ -11,5 +11,8 @@ max_velocity: 100.0            # rad/s, fastest believable load or flywheel spee
 max_torque: 3.0                # Nm, largest believable spring torque (plausibility)
 category1_duration: 1.0        # s of damping-only (K = 0) control before torque off
 category1_damping: 0.04        # Nm s/rad during the category 1 stop
+model_check_window: 0.05       # s: motor-side momentum check B dtheta_dot = int (tau_m - tau) dt (eq. 3) ...
+model_check_tolerance: 0.002   # Nm s: ... may be off by this (encoder quantisation), plus friction, plus ...
+model_check_relative: 0.1      # ... 10 % of the net torque impulse (Kt, B); beyond that an encoder is wrong
 bringup_timeout: 2.0           # s to wait for each bring-up step
 post_stop_observation: 0.25    # s of Sync with torque off after the stop: the log shows its effect

@@ -368,6 +368,12 @@ class SupervisorConfig:
     category1_duration: float = param(1.0, unit="s", gt=0.0, le=60.0,
                                       doc="damping-only phase before torque off")
     category1_damping: float = param(unit="Nm s/rad", ge=0.0, doc="D during the category 1 stop (K = 0)")
+    model_check_window: float = param(0.05, unit="s", gt=0.0, le=1.0,
+                                      doc="window of the motor-side momentum check (eq. 3)")
+    model_check_tolerance: float = param(0.005, unit="Nm s", gt=0.0, le=1.0,
+                                         doc="momentum residual allowed over the window, plus friction")
+    model_check_relative: float = param(0.2, unit="-", ge=0.0, le=1.0,
+                                        doc="plus this share of the net torque impulse (Kt, B uncertainty)")
     bringup_timeout: float = param(2.0, unit="s", gt=0.0, le=60.0)
     post_stop_observation: float = param(0.25, unit="s", ge=0.0, le=60.0,
                                          doc="Sync with torque off after a stop: the log shows its effect")

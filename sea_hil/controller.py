@@ -73,6 +73,7 @@ class ControlOutput:
     q_ddot: float = 0.0  # estimated load acceleration (0 without higher derivatives), rad/s^2
     tau_ff: float = 0.0  # feed-forward of (11)/(14) before feedforward_scale, Nm
     balance: float = 0.0  # monitor: V(t1) - V(t0) - supplied energy over the window, J
+    tau_m_applied: float = 0.0  # mean motor torque over the period just ended, Nm (monitor, supervisor)
     energy_max: float = math.nan  # E_p^max in force, J (NaN without modulation)
     power_max: float = math.nan  # P_act^max in force, W (NaN without modulation)
 
@@ -156,5 +157,5 @@ class SafetyController:
             behaviour=behaviour, active=behaviour is ACTIVE,
             saturated=saturated, bridged=not sample.valid,
             q_ddot=q_ddot, tau_ff=tau_ff, balance=mon.balance(),
-            energy_max=self._energy_max, power_max=self._power_max,
+            tau_m_applied=applied, energy_max=self._energy_max, power_max=self._power_max,
         )

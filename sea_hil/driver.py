@@ -607,6 +607,7 @@ class Driver:
             t=t, feedback_ok=fb is not None,
             encoder_error=fb is not None and (fb.motor_error or fb.load_error),
             q=self.scale.q(load), theta=self.scale.theta(motor), tau=output.tau,
+            tau_m_applied=output.tau_m_applied,
             heartbeat_age=hb_age, heartbeat_node=hb_node,
             amp_fault=st is not None and st.state is AmpState.FAULT,
             amp_enabled=st is None or st.state is AmpState.ENABLED,

@@ -21,7 +21,8 @@ storage consistent with the work increments: V at the period midpoints (velocity
 ``(theta[n] - theta[n-1]) / h``, mean deflection), and the work sum shifted by half a period at
 both ends (second order in h).  Names, first match wins:
 
-* ``active``: ``b > tol`` (more energy left or is stored than came in plus initial storage);
+* ``active``: ``b > tol`` (more energy left or is stored than came in plus initial storage),
+  once the window holds at least a quarter of ``monitor.window`` (no verdict on a few samples);
 * ``strictly_dissipative``: energy released through the actuation port in the window
   ``<= tol`` while more than ``tol`` was absorbed (``P_act <= 0`` up to the tolerance);
 * ``dissipative``: ``b < -tol``;
@@ -151,7 +152,7 @@ class EnergyMonitor:
     def _classify(self) -> str:
         tol = self.tol + self.rel_tol * self._exchanged
         b = self.balance()
-        if b > tol:
+        if b > tol and 4 * self._count >= self._n:  # judge only on a quarter window or more
             return ACTIVE
         if self._released <= tol and self._absorbed > tol:
             return STRICTLY_DISSIPATIVE

@@ -526,7 +526,21 @@ class VirtualRig:
         if delay is not None:
             self._delayed.append((now + delay.spec.delay, msg))
             return
+        free = self._bus_free_at(msg.arbitration_id)
+        if free is not None:  # a higher-priority babbler holds the bus: lose arbitration until it stops
+            self._delayed.append((free, msg))
+            return
         self._transmit(msg)
+
+    def _bus_free_at(self, frame_id: int) -> float | None:
+        """When a babbling node with a lower (winning) ID stops flooding, or None if none does."""
+        rate = self.config.rig.bus.bitrate / FRAME_BITS
+        for inj in self._injections:
+            spec = inj.spec
+            if (spec.kind is FaultKind.BABBLE and inj.started and not inj.ended
+                    and spec.frame_id < frame_id):
+                return inj.babble_t0 + spec.count / rate
+        return None
 
     def _flush_delayed(self, now: float) -> None:
         while self._delayed and self._delayed[0][0] <= now + _TOLERANCE:

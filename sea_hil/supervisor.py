@@ -20,6 +20,7 @@ import enum
 from dataclasses import dataclass
 
 from sea_hil.config import Config
+from sea_hil.plausibility import MomentumCheck
 
 
 class State(enum.Enum):
@@ -46,6 +47,7 @@ class Reason(enum.IntEnum):
     ENCODER_ERROR = 21
     IMPLAUSIBLE_ENCODER_STEP = 22
     IMPLAUSIBLE_TORQUE = 23
+    MOMENTUM_MISMATCH = 24
     HEARTBEAT_LOST = 30
     AMPLIFIER_FAULT = 40
     AMPLIFIER_REJECTED_COMMANDS = 41
@@ -70,6 +72,7 @@ STOP_CATEGORY: dict[Reason, int] = {
     Reason.ENCODER_ERROR: 0,
     Reason.IMPLAUSIBLE_ENCODER_STEP: 0,
     Reason.IMPLAUSIBLE_TORQUE: 0,
+    Reason.MOMENTUM_MISMATCH: 0,
     Reason.HEARTBEAT_LOST: 0,
     Reason.AMPLIFIER_FAULT: 0,
     Reason.AMPLIFIER_REJECTED_COMMANDS: 0,
@@ -94,7 +97,8 @@ class Observation:
     ``feedback_ok`` is True only for a valid, fresh EncoderFeedback of this cycle
     (good CRC, new counter, SyncEcho of this Sync).  ``q``/``theta`` are the
     positions decoded from it (rad), ``tau`` the spring torque estimate (Nm).
-    ``heartbeat_age`` is the longest time since a valid heartbeat over the
+    ``tau_m_applied`` is the mean motor torque over the period just ended (Nm), for the
+    momentum check of :mod:`sea_hil.plausibility`.  ``heartbeat_age`` is the longest time since a valid heartbeat over the
     watched nodes (s), with ``heartbeat_node`` naming it.
     """
 
@@ -104,6 +108,7 @@ class Observation:
     q: float = 0.0
     theta: float = 0.0
     tau: float = 0.0
+    tau_m_applied: float = 0.0
     heartbeat_age: float = 0.0
     heartbeat_node: str = ""
     amp_fault: bool = False
@@ -151,6 +156,10 @@ class Supervisor:
         limits_on = safety.modulation.value == "on" and safety.energy_max > 0 and safety.power_max > 0
         self.energy_limit = safety.energy_max * (1 + sup.energy_margin) if limits_on else None
         self.power_limit = safety.power_max * (1 + sup.energy_margin) if limits_on else None
+        friction = config.rig.plant.friction
+        self.momentum = MomentumCheck(
+            config.rig.plant.motor_inertia, self.period, sup.model_check_window, sup.model_check_tolerance,
+            sup.model_check_relative, friction.motor_coulomb, friction.motor_viscous)
         self.state = State.INIT
         self.reason = Reason.NONE
         self.text = ""
@@ -167,6 +176,7 @@ class Supervisor:
         self._last_theta: float | None = None
         self._gap = 1
         self._stop_started: float | None = None
+        self.momentum.reset()
 
     # -- transitions
 
@@ -261,6 +271,7 @@ class Supervisor:
         if not obs.feedback_ok:
             self.missed += 1
             self._gap += 1
+            self.momentum.reset()
             if self.missed > self.max_missed:
                 return Reason.FEEDBACK_LOST, (
                     f"{self.missed} consecutive cycles without valid, fresh encoder feedback "
@@ -286,6 +297,12 @@ class Supervisor:
                     f"{which} encoder moved {step:.4f} rad in {self._gap} period(s), "
                     f"physically at most {limit:.4f} rad")
         self._last_q, self._last_theta, self._gap = obs.q, obs.theta, 1
+        if self.momentum.update(obs.theta, obs.tau, obs.tau_m_applied):
+            m = self.momentum
+            return Reason.MOMENTUM_MISMATCH, (
+                f"flywheel momentum balance (eq. 3) off by {m.residual:+.4f} Nm s over "
+                f"{m.count - 1} periods, allowed {m.bound:.4f}: an encoder is stuck or wrong, "
+                "or the amplifier does not apply the commanded torque")
         return None
 
     def _category1(self, obs: Observation) -> tuple[Reason, str] | None:

@@ -25,10 +25,42 @@ def test_modulation_off_reaches_paper_magnitudes():
     assert max(tr.P_act for _, tr in _after(run, min(run.release_times))) > 3.3  # paper: > 3.3 W
 
 
-@pytest.mark.xfail(reason="stiff 20 Nm/rad hand: the delayed K = 0 damping releases power at the "
-                          "hand-load resonance (~19 Hz); measured P_act up to ~9 W", strict=False)
-def test_strictly_dissipative_never_releases_power():
+#: Strictly dissipative tolerance (W): the torque loop tracks tau* = -D q_dot only to the encoder
+#: resolution; one load count (2 pi / 2000 rad) of spring deflection, k * 3.1 mrad = 1.7 mNm,
+#: at a load speed of 5 rad/s is 0.009 W.
+DISSIPATIVE_TOLERANCE = 0.01
+
+
+@pytest.mark.parametrize("delay", [0, 1])
+def test_strictly_dissipative_never_releases_power(delay):
     cfg = load_config(overrides=["controller.safety.energy_max=0", "controller.safety.power_max=0"])
-    run = run_scenario(cfg)
+    run = run_scenario(cfg, delay=delay)
     assert all(o.K == 0.0 for o in run.outputs)
-    assert max(tr.P_act for tr in run.truths) <= 0.05  # W
+    assert max(tr.P_act for tr in run.truths) <= DISSIPATIVE_TOLERANCE  # W, every cycle (true power)
+    assert min(tr.P_act for tr in run.truths) < -0.1, "the hand's work is absorbed"
+
+
+@pytest.mark.parametrize("delay", [0, 1])
+def test_energy_limit_holds_with_a_full_period_of_extra_delay(delay):
+    cfg = load_config()
+    run = run_scenario(cfg, "paper-pull-release-4rad", delay=delay)
+    E_max = cfg.controller.safety.energy_max
+    assert all(o.E_p <= 1.02 * E_max for o in run.outputs)
+    assert not any(o.active for o in run.outputs), "the monitor sees a passive actuator"
+
+
+@pytest.mark.parametrize("name", ["paper-pull-release", "free-release", "collision", "impulse"])
+def test_monitor_never_reports_active_behaviour_in_the_shipped_scenarios(name):
+    for modulation in ("off", "on"):
+        run = run_scenario(load_config(overrides=[f"controller.safety.modulation={modulation}"]), name)
+        assert not any(o.active for o in run.outputs), (name, modulation)
+
+
+def test_release_without_modulation_converges_without_overshoot():
+    """Sec. IV: after release both inertiae converge asymptotically (zeta = 1) to equilibrium."""
+    run = run_scenario(load_config(overrides=["controller.safety.modulation=off"]))
+    first = min(run.release_times)
+    q_after = [tr.q for tr in run.truths if first < tr.t < first + 1.4]
+    assert q_after[0] > 2.0
+    assert min(q_after) > -0.02, "no overshoot beyond a few encoder counts"
+    assert abs(q_after[-1]) < 0.02, "settled within 1.4 s"

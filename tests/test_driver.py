@@ -113,6 +113,10 @@ FAULTS = {
                           {"IMPLAUSIBLE_ENCODER_STEP"}, 0),
     "motor encoder jump": ({"kind": "encoder_jump", "node": "encoder", "encoder": "motor", "counts": -3000},
                            {"IMPLAUSIBLE_ENCODER_STEP"}, 0),
+    "motor encoder stuck": ({"kind": "encoder_stuck", "node": "encoder", "encoder": "motor"},
+                            {"MOMENTUM_MISMATCH"}, 0),
+    "babbling node floods the bus at ID 0": ({"kind": "babble", "node": "encoder", "count": 1000},
+                                             {"FEEDBACK_LOST"}, 0),
     "amplifier silent": ({"kind": "silent", "node": "amplifier"}, {"HEARTBEAT_LOST"}, 0),
     "drop amplifier frames": ({"kind": "drop", "node": "amplifier"}, {"HEARTBEAT_LOST"}, 0),
     "corrupt amplifier CRC": ({"kind": "corrupt_crc", "node": "amplifier"}, {"HEARTBEAT_LOST"}, 0),
@@ -140,6 +144,23 @@ def test_fault_injection_reaches_the_right_stop(tmp_path, name):
     events = [m["message"] for m in log.messages("/log")]
     assert any("inject" in e.lower() for e in events), "the log shows the cause"
     assert any(s.reason in e for e in events), "... and the effect"
+
+
+def test_stuck_load_encoder_is_caught_by_the_momentum_check_while_the_hand_pulls(tmp_path):
+    """A stuck load encoder gives a spring torque the flywheel does not feel (eq. 3)."""
+    import yaml
+
+    from sea_hil.config import CONFIG_DIR
+
+    data = yaml.safe_load((CONFIG_DIR / "scenarios" / "paper-pull-release.yaml").read_text())
+    data.update(duration=3.0, faults=[{"kind": "encoder_stuck", "node": "encoder", "encoder": "load",
+                                       "at": 1.5}])
+    config, result, log = run(tmp_path, scenario_from_mapping("stuck-load", data))
+    s = result.summary
+    assert s.reason == "MOMENTUM_MISMATCH" and s.stop_category == 0, (s.reason, s.reason_text)
+    t_safe = decision_time(log, "SAFE")
+    assert 1.5 <= t_safe <= 1.5 + 0.25, "caught within a quarter second of the fault"
+    assert_torque_off_within_one_period(config, log, t_safe)
 
 
 def test_feedback_loss_bridges_max_missed_samples_then_stops(tmp_path):

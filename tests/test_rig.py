@@ -464,7 +464,14 @@ def test_babble_floods_a_bounded_count_at_bus_rate():
         assert sum(per_cycle) == 300
         frames_per_cycle = h.config.rig.bus.bitrate / 111 * h.dt
         assert max(per_cycle) <= frames_per_cycle + 2
-        assert all(len(_by_name(h, res, "EncoderFeedback")) == 1 for _, res in rows)
+        # The flood wins arbitration (ID 0): the rig's own frames wait until it ends, then go out.
+        flood_cycles = 300 / frames_per_cycle
+        fed = [len(_by_name(h, res, "EncoderFeedback")) for _, res in rows]
+        silent = [i for i, n in enumerate(fed) if n == 0]
+        assert len(silent) >= int(flood_cycles) - 1, "no feedback gets through during the flood"
+        assert silent == list(range(silent[0], silent[-1] + 1)), "one contiguous gap"
+        assert sum(fed) >= len(rows) - 1, "held frames go out after the flood (late, not lost)"
+        assert all(n >= 1 for n in fed[silent[-1] + 1:])
     finally:
         h.close()
 
