@@ -98,8 +98,8 @@ class Observation:
     (good CRC, new counter, SyncEcho of this Sync).  ``q``/``theta`` are the
     positions decoded from it (rad), ``tau`` the spring torque estimate (Nm).
     ``tau_m_applied`` is the mean motor torque over the period just ended (Nm), for the
-    momentum check of :mod:`sea_hil.plausibility`.  ``heartbeat_age`` is the longest time since a valid heartbeat over the
-    watched nodes (s), with ``heartbeat_node`` naming it.
+    momentum check of :mod:`sea_hil.plausibility`.  ``heartbeat_age`` is the longest time since
+    a valid heartbeat over the watched nodes (s), with ``heartbeat_node`` naming it.
     """
 
     t: float
