@@ -18,6 +18,7 @@ formats log strings; frames and records go to :class:`McapLogger`'s queue.
 from __future__ import annotations
 
 import contextlib
+import gc
 import threading
 import time
 from array import array
@@ -404,6 +405,13 @@ class Driver:
         self._rejected_baseline = status.rejected_commands
         self._event("INFO", "encoders answer Sync")
 
+        if not self.lockstep and self.realtime.freeze_gc:
+            # Collect and freeze the heap now, while the amplifier is still disabled: run()'s
+            # RealtimeSettings.apply() then only has the few objects made since to collect, instead
+            # of a full collection (~15-30 ms) between enabling and the first cycle -- longer than
+            # the amplifier's command timeout (20 ms), which then faults before cycle 1.
+            gc.collect()
+            gc.freeze()
         # Enable: zero current with Enable=1, until AmpStatus says ENABLED.
         deadline = self.clock.now() + timeout
         while True:
@@ -467,6 +475,9 @@ class Driver:
             self.stall = StallWatchdog(cfg.supervisor.stall_timeout_periods * period,
                                        self._send_disable_from_watchdog, self._on_stall)
             self.stall.start()
+            # Hold (zero current, enabled) so the amplifier's command watchdog restarts here: the
+            # first cycle's command follows within ~1.5 periods, not bring-up + set-up + a period.
+            self.send(AmpCommand(current=0.0, enable=True, sync_echo=self._cycle))
         peaks = {"E_p": 0.0, "P_act": 0.0, "tau": 0.0, "current": 0.0}
         decision = Decision(self.supervisor.state, self.supervisor.reason, self.supervisor.text, None,
                             True, False, False)

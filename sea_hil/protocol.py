@@ -319,9 +319,8 @@ class Ack:
 
 @dataclass(frozen=True, slots=True)
 class Emergency:
-    """Node -> host on a fault edge (active=True raised, False cleared)."""
+    """Node -> host on a fault edge (active=True raised, False cleared); one frame per node."""
 
-    DBC_NAME: ClassVar[str] = "Emergency"
     node: Node
     error_code: ErrorCode
     faults: AmpFault = AmpFault.NONE
@@ -330,6 +329,10 @@ class Emergency:
     def signals(self) -> dict[str, Any]:
         return {"NodeId": int(self.node), "ErrorCode": int(self.error_code),
                 "FaultBits": int(self.faults), "Active": int(self.active)}
+
+    @property
+    def dbc_name(self) -> str:
+        return EMERGENCY_NAMES[self.node]
 
     @classmethod
     def from_signals(cls, s: dict[str, Any]) -> Emergency:
@@ -342,10 +345,18 @@ Payload = (Sync | EncoderFeedback | AmpCommand | AmpStatus | Heartbeat | Configu
 
 HEARTBEAT_NAMES = {Node.HOST: "HeartbeatHost", Node.ENCODER: "HeartbeatEncoder",
                    Node.AMPLIFIER: "HeartbeatAmplifier"}
+#: Each node that raises emergencies has a frame of its own (one sender, one alive counter per ID).
+EMERGENCY_NAMES = {Node.ENCODER: "EmergencyEncoder", Node.AMPLIFIER: "EmergencyAmplifier"}
 _TYPES: dict[str, type] = {
     t.DBC_NAME: t
-    for t in (Sync, EncoderFeedback, AmpCommand, AmpStatus, Configure, FaultReset, Ack, Emergency)
+    for t in (Sync, EncoderFeedback, AmpCommand, AmpStatus, Configure, FaultReset, Ack)
 }
+_TYPES.update({name: Emergency for name in EMERGENCY_NAMES.values()})
+
+
+def dbc_name(payload: Payload) -> str:
+    """The DBC message that carries ``payload`` (per node for heartbeats and emergencies)."""
+    return payload.dbc_name if isinstance(payload, (Heartbeat, Emergency)) else payload.DBC_NAME
 
 
 # ------------------------------------------------------------------------- verdicts
@@ -468,7 +479,7 @@ class Codec:
 
     def encode(self, payload: Payload, counter: int, timestamp: float = 0.0) -> can.Message:
         """A classic 8-byte frame for ``payload`` with alive counter and CRC set."""
-        name = payload.dbc_name if isinstance(payload, Heartbeat) else payload.DBC_NAME
+        name = dbc_name(payload)
         msg_def = self._by_name[name]
         sig = payload.signals()
         if name == EncoderFeedback.DBC_NAME:  # counts wrap modulo 2^bits (see PROTOCOL.md)
@@ -594,8 +605,7 @@ class Endpoint:
 
     def make(self, payload: Payload, timestamp: float = 0.0) -> can.Message:
         """Encode ``payload`` with this endpoint's next alive counter."""
-        name = payload.dbc_name if isinstance(payload, Heartbeat) else payload.DBC_NAME
-        return self.codec.encode(payload, self.counters.next(name), timestamp)
+        return self.codec.encode(payload, self.counters.next(dbc_name(payload)), timestamp)
 
     def receive(self, msg: can.Message) -> Received | Rejected:
         """Decode ``msg`` and check its alive counter."""

@@ -43,7 +43,8 @@ frame's counter nibble).
 Heartbeats. Both nodes send their heartbeat at the DBC's GenMsgCycleTime (first one at power-on
 with state BOOT). Encoder: PREOP until the first valid Sync, then OPERATIONAL. Amplifier: PREOP
 when DISABLED, OPERATIONAL when ENABLED, FAULT in FAULT. Uptime = clock() since power-on.
-Only the amplifier sends Emergency frames.
+The amplifier sends ``EmergencyAmplifier`` frames; the emulated encoder board has no error
+sources of its own, so it never sends ``EmergencyEncoder``.
 
 Time. Lockstep (default): no thread; :meth:`VirtualRig.pump` handles every pending frame with
 ``recv(timeout=0)``, sends the replies and due heartbeats, and returns; the plant advances one
@@ -92,6 +93,7 @@ from sea_hil.protocol import (
     Received,
     Rejected,
     Sync,
+    dbc_name,
 )
 from sea_hil.scenario import (
     AmplifierFaultCause,
@@ -505,7 +507,7 @@ class VirtualRig:
         return None
 
     def _send(self, node: Node, payload) -> None:
-        name = payload.dbc_name if isinstance(payload, Heartbeat) else payload.DBC_NAME
+        name = dbc_name(payload)
         now = self.clock()
         key = (node, name)
         if self._active(FaultKind.FREEZE_COUNTER, node) is not None and key in self._last_counter:

@@ -17,6 +17,7 @@ from sea_hil.config import load_config
 from sea_hil.frames import example_cycle
 from sea_hil.protocol import (
     DBC_PATH,
+    EMERGENCY_NAMES,
     Ack,
     AckedMessage,
     AckResult,
@@ -44,6 +45,7 @@ from sea_hil.protocol import (
     RejectReason,
     Sync,
     crc8_sae_j1850,
+    dbc_name,
     e2e_crc,
 )
 
@@ -62,8 +64,6 @@ def reference_crc8(data: bytes) -> int:
     return crc ^ 0xFF
 
 
-def dbc_name(payload: Payload) -> str:
-    return payload.dbc_name if isinstance(payload, Heartbeat) else payload.DBC_NAME
 
 
 def lsb(message: str, signal: str) -> float:
@@ -120,7 +120,7 @@ PAYLOADS: dict[str, st.SearchStrategy[Payload]] = {
     "Ack": st.builds(Ack, acked=st.sampled_from(AckedMessage), result=st.sampled_from(AckResult),
                      acked_counter=st.integers(0, 15)),
     "Emergency": st.builds(
-        Emergency, node=st.sampled_from(Node), error_code=st.sampled_from(ErrorCode),
+        Emergency, node=st.sampled_from(sorted(EMERGENCY_NAMES)), error_code=st.sampled_from(ErrorCode),
         faults=st.integers(0, 255).map(AmpFault), active=st.booleans()),
 }
 any_payload = st.one_of(*PAYLOADS.values())
@@ -146,8 +146,8 @@ def assert_same_payload(sent: Payload, got: Payload) -> None:
 
 
 def test_every_dbc_message_has_a_strategy() -> None:
-    heartbeats = {m.name for m in CODEC.db.messages if m.name.startswith("Heartbeat")}
-    assert {*PAYLOADS, *heartbeats} - {"Heartbeat"} == {m.name for m in CODEC.db.messages}
+    per_node = {m.name for m in CODEC.db.messages if m.name.startswith(("Heartbeat", "Emergency"))}
+    assert {*PAYLOADS, *per_node} - {"Heartbeat", "Emergency"} == {m.name for m in CODEC.db.messages}
 
 
 @pytest.mark.parametrize("name", PAYLOADS)
@@ -308,8 +308,8 @@ def test_bad_crc() -> None:
 @pytest.mark.parametrize("message,signal,value", [
     ("AmpStatus", "State", 3),
     ("HeartbeatEncoder", "NodeState", 7),
-    ("Emergency", "NodeId", 5),
-    ("Emergency", "ErrorCode", 0x99),
+    ("EmergencyAmplifier", "NodeId", 5),
+    ("EmergencyEncoder", "ErrorCode", 0x99),
     ("Ack", "AckedMessage", 0),
     ("Ack", "Result", 9),
 ])

@@ -80,7 +80,8 @@ def test_signal_table_matches_dbc() -> None:
     documented = {(r[0], r[1]): r for r in table("signals")}
     expected = set()
     for m in CODEC.db.messages:
-        frame = "Heartbeat*" if m.name.startswith("Heartbeat") else m.name
+        frame = next((f"{group}*" for group in ("Heartbeat", "Emergency") if m.name.startswith(group)),
+                     m.name)
         for s in m.signals:
             if s.name in ("CRC", "AliveCounter"):
                 assert (s.start, s.length) == ((0, 8) if s.name == "CRC" else (8, 4)), f"{m.name}.{s.name}"

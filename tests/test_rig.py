@@ -426,7 +426,8 @@ def test_silent_node_sends_nothing():
                   faults=[{"kind": "silent", "node": "amplifier", "at": 0.2, "duration": 0.5}])
     try:
         rows = _run(h, 1.0)
-        amp_ids = {h.codec.frame_id(n) for n in ("AmpStatus", "HeartbeatAmplifier", "Emergency", "Ack")}
+        amp_frames = ("AmpStatus", "HeartbeatAmplifier", "EmergencyAmplifier", "Ack")
+        amp_ids = {h.codec.frame_id(n) for n in amp_frames}
         # the window is in plant time; heartbeats fall due on the host's clock up to a period earlier
         quiet = [r for t, res in rows if 0.2 + h.dt <= t < 0.7 for r in res if r.frame_id in amp_ids]
         assert quiet == []

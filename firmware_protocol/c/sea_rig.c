@@ -236,9 +236,9 @@ bool sea_rig_sync_cycle_counter_is_in_phys_range(double value)
     return ((value >= 0.0) && (value <= 4294967295.0));
 }
 
-int sea_rig_emergency_pack(
+int sea_rig_emergency_amplifier_pack(
     uint8_t *dst_p,
-    const struct sea_rig_emergency_t *src_p,
+    const struct sea_rig_emergency_amplifier_t *src_p,
     size_t size)
 {
     if (size < 8u) {
@@ -258,8 +258,8 @@ int sea_rig_emergency_pack(
     return (8);
 }
 
-int sea_rig_emergency_unpack(
-    struct sea_rig_emergency_t *dst_p,
+int sea_rig_emergency_amplifier_unpack(
+    struct sea_rig_emergency_amplifier_t *dst_p,
     const uint8_t *src_p,
     size_t size)
 {
@@ -278,137 +278,314 @@ int sea_rig_emergency_unpack(
     return (0);
 }
 
-int sea_rig_emergency_init(struct sea_rig_emergency_t *msg_p)
+int sea_rig_emergency_amplifier_init(struct sea_rig_emergency_amplifier_t *msg_p)
 {
     if (msg_p == NULL) return -1;
 
-    memset(msg_p, 0, sizeof(struct sea_rig_emergency_t));
+    memset(msg_p, 0, sizeof(struct sea_rig_emergency_amplifier_t));
 
     return 0;
 }
 
-uint8_t sea_rig_emergency_crc_encode(double value)
+uint8_t sea_rig_emergency_amplifier_crc_encode(double value)
 {
     return (uint8_t)(cantools_unsigned_from_double(round(value)));
 }
 
-double sea_rig_emergency_crc_decode(uint8_t value)
+double sea_rig_emergency_amplifier_crc_decode(uint8_t value)
 {
     return ((double)value);
 }
 
-bool sea_rig_emergency_crc_is_in_range(uint8_t value)
+bool sea_rig_emergency_amplifier_crc_is_in_range(uint8_t value)
 {
     (void)value;
 
     return (true);
 }
 
-bool sea_rig_emergency_crc_is_in_phys_range(double value)
+bool sea_rig_emergency_amplifier_crc_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 255.0));
 }
 
-uint8_t sea_rig_emergency_alive_counter_encode(double value)
+uint8_t sea_rig_emergency_amplifier_alive_counter_encode(double value)
 {
     return (uint8_t)(cantools_unsigned_from_double(round(value)));
 }
 
-double sea_rig_emergency_alive_counter_decode(uint8_t value)
+double sea_rig_emergency_amplifier_alive_counter_decode(uint8_t value)
 {
     return ((double)value);
 }
 
-bool sea_rig_emergency_alive_counter_is_in_range(uint8_t value)
+bool sea_rig_emergency_amplifier_alive_counter_is_in_range(uint8_t value)
 {
     return (value <= 15u);
 }
 
-bool sea_rig_emergency_alive_counter_is_in_phys_range(double value)
+bool sea_rig_emergency_amplifier_alive_counter_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 15.0));
 }
 
-uint8_t sea_rig_emergency_node_id_encode(double value)
+uint8_t sea_rig_emergency_amplifier_node_id_encode(double value)
 {
     return (uint8_t)(cantools_unsigned_from_double(round(value)));
 }
 
-double sea_rig_emergency_node_id_decode(uint8_t value)
+double sea_rig_emergency_amplifier_node_id_decode(uint8_t value)
 {
     return ((double)value);
 }
 
-bool sea_rig_emergency_node_id_is_in_range(uint8_t value)
+bool sea_rig_emergency_amplifier_node_id_is_in_range(uint8_t value)
 {
     return (value <= 15u);
 }
 
-bool sea_rig_emergency_node_id_is_in_phys_range(double value)
+bool sea_rig_emergency_amplifier_node_id_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 15.0));
 }
 
-uint16_t sea_rig_emergency_error_code_encode(double value)
+uint16_t sea_rig_emergency_amplifier_error_code_encode(double value)
 {
     return (uint16_t)(cantools_unsigned_from_double(round(value)));
 }
 
-double sea_rig_emergency_error_code_decode(uint16_t value)
+double sea_rig_emergency_amplifier_error_code_decode(uint16_t value)
 {
     return ((double)value);
 }
 
-bool sea_rig_emergency_error_code_is_in_range(uint16_t value)
+bool sea_rig_emergency_amplifier_error_code_is_in_range(uint16_t value)
 {
     (void)value;
 
     return (true);
 }
 
-bool sea_rig_emergency_error_code_is_in_phys_range(double value)
+bool sea_rig_emergency_amplifier_error_code_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 65535.0));
 }
 
-uint8_t sea_rig_emergency_fault_bits_encode(double value)
+uint8_t sea_rig_emergency_amplifier_fault_bits_encode(double value)
 {
     return (uint8_t)(cantools_unsigned_from_double(round(value)));
 }
 
-double sea_rig_emergency_fault_bits_decode(uint8_t value)
+double sea_rig_emergency_amplifier_fault_bits_decode(uint8_t value)
 {
     return ((double)value);
 }
 
-bool sea_rig_emergency_fault_bits_is_in_range(uint8_t value)
+bool sea_rig_emergency_amplifier_fault_bits_is_in_range(uint8_t value)
 {
     (void)value;
 
     return (true);
 }
 
-bool sea_rig_emergency_fault_bits_is_in_phys_range(double value)
+bool sea_rig_emergency_amplifier_fault_bits_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 255.0));
 }
 
-uint8_t sea_rig_emergency_active_encode(double value)
+uint8_t sea_rig_emergency_amplifier_active_encode(double value)
 {
     return (uint8_t)(cantools_unsigned_from_double(round(value)));
 }
 
-double sea_rig_emergency_active_decode(uint8_t value)
+double sea_rig_emergency_amplifier_active_decode(uint8_t value)
 {
     return ((double)value);
 }
 
-bool sea_rig_emergency_active_is_in_range(uint8_t value)
+bool sea_rig_emergency_amplifier_active_is_in_range(uint8_t value)
 {
     return (value <= 1u);
 }
 
-bool sea_rig_emergency_active_is_in_phys_range(double value)
+bool sea_rig_emergency_amplifier_active_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 1.0));
+}
+
+int sea_rig_emergency_encoder_pack(
+    uint8_t *dst_p,
+    const struct sea_rig_emergency_encoder_t *src_p,
+    size_t size)
+{
+    if (size < 8u) {
+        return (-EINVAL);
+    }
+
+    memset(&dst_p[0], 0, 8);
+
+    dst_p[0] |= pack_left_shift_u8(src_p->crc, 0u, 0xffu);
+    dst_p[1] |= pack_left_shift_u8(src_p->alive_counter, 0u, 0x0fu);
+    dst_p[1] |= pack_left_shift_u8(src_p->node_id, 4u, 0xf0u);
+    dst_p[2] |= pack_left_shift_u16(src_p->error_code, 0u, 0xffu);
+    dst_p[3] |= pack_right_shift_u16(src_p->error_code, 8u, 0xffu);
+    dst_p[4] |= pack_left_shift_u8(src_p->fault_bits, 0u, 0xffu);
+    dst_p[5] |= pack_left_shift_u8(src_p->active, 0u, 0x01u);
+
+    return (8);
+}
+
+int sea_rig_emergency_encoder_unpack(
+    struct sea_rig_emergency_encoder_t *dst_p,
+    const uint8_t *src_p,
+    size_t size)
+{
+    if (size < 8u) {
+        return (-EINVAL);
+    }
+
+    dst_p->crc = unpack_right_shift_u8(src_p[0], 0u, 0xffu);
+    dst_p->alive_counter = unpack_right_shift_u8(src_p[1], 0u, 0x0fu);
+    dst_p->node_id = unpack_right_shift_u8(src_p[1], 4u, 0xf0u);
+    dst_p->error_code = unpack_right_shift_u16(src_p[2], 0u, 0xffu);
+    dst_p->error_code |= unpack_left_shift_u16(src_p[3], 8u, 0xffu);
+    dst_p->fault_bits = unpack_right_shift_u8(src_p[4], 0u, 0xffu);
+    dst_p->active = unpack_right_shift_u8(src_p[5], 0u, 0x01u);
+
+    return (0);
+}
+
+int sea_rig_emergency_encoder_init(struct sea_rig_emergency_encoder_t *msg_p)
+{
+    if (msg_p == NULL) return -1;
+
+    memset(msg_p, 0, sizeof(struct sea_rig_emergency_encoder_t));
+
+    return 0;
+}
+
+uint8_t sea_rig_emergency_encoder_crc_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double sea_rig_emergency_encoder_crc_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool sea_rig_emergency_encoder_crc_is_in_range(uint8_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool sea_rig_emergency_encoder_crc_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 255.0));
+}
+
+uint8_t sea_rig_emergency_encoder_alive_counter_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double sea_rig_emergency_encoder_alive_counter_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool sea_rig_emergency_encoder_alive_counter_is_in_range(uint8_t value)
+{
+    return (value <= 15u);
+}
+
+bool sea_rig_emergency_encoder_alive_counter_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 15.0));
+}
+
+uint8_t sea_rig_emergency_encoder_node_id_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double sea_rig_emergency_encoder_node_id_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool sea_rig_emergency_encoder_node_id_is_in_range(uint8_t value)
+{
+    return (value <= 15u);
+}
+
+bool sea_rig_emergency_encoder_node_id_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 15.0));
+}
+
+uint16_t sea_rig_emergency_encoder_error_code_encode(double value)
+{
+    return (uint16_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double sea_rig_emergency_encoder_error_code_decode(uint16_t value)
+{
+    return ((double)value);
+}
+
+bool sea_rig_emergency_encoder_error_code_is_in_range(uint16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool sea_rig_emergency_encoder_error_code_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 65535.0));
+}
+
+uint8_t sea_rig_emergency_encoder_fault_bits_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double sea_rig_emergency_encoder_fault_bits_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool sea_rig_emergency_encoder_fault_bits_is_in_range(uint8_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool sea_rig_emergency_encoder_fault_bits_is_in_phys_range(double value)
+{
+    return ((value >= 0.0) && (value <= 255.0));
+}
+
+uint8_t sea_rig_emergency_encoder_active_encode(double value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(round(value)));
+}
+
+double sea_rig_emergency_encoder_active_decode(uint8_t value)
+{
+    return ((double)value);
+}
+
+bool sea_rig_emergency_encoder_active_is_in_range(uint8_t value)
+{
+    return (value <= 1u);
+}
+
+bool sea_rig_emergency_encoder_active_is_in_phys_range(double value)
 {
     return ((value >= 0.0) && (value <= 1.0));
 }

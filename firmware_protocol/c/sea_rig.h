@@ -46,7 +46,8 @@ extern "C" {
 
 /* Frame ids. */
 #define SEA_RIG_SYNC_FRAME_ID (0x80u)
-#define SEA_RIG_EMERGENCY_FRAME_ID (0x90u)
+#define SEA_RIG_EMERGENCY_AMPLIFIER_FRAME_ID (0x90u)
+#define SEA_RIG_EMERGENCY_ENCODER_FRAME_ID (0xa0u)
 #define SEA_RIG_AMP_COMMAND_FRAME_ID (0x100u)
 #define SEA_RIG_ENCODER_FEEDBACK_FRAME_ID (0x180u)
 #define SEA_RIG_AMP_STATUS_FRAME_ID (0x200u)
@@ -59,7 +60,8 @@ extern "C" {
 
 /* Frame lengths in bytes. */
 #define SEA_RIG_SYNC_LENGTH (8u)
-#define SEA_RIG_EMERGENCY_LENGTH (8u)
+#define SEA_RIG_EMERGENCY_AMPLIFIER_LENGTH (8u)
+#define SEA_RIG_EMERGENCY_ENCODER_LENGTH (8u)
 #define SEA_RIG_AMP_COMMAND_LENGTH (8u)
 #define SEA_RIG_ENCODER_FEEDBACK_LENGTH (8u)
 #define SEA_RIG_AMP_STATUS_LENGTH (8u)
@@ -72,7 +74,8 @@ extern "C" {
 
 /* Extended or standard frame types. */
 #define SEA_RIG_SYNC_IS_EXTENDED (0)
-#define SEA_RIG_EMERGENCY_IS_EXTENDED (0)
+#define SEA_RIG_EMERGENCY_AMPLIFIER_IS_EXTENDED (0)
+#define SEA_RIG_EMERGENCY_ENCODER_IS_EXTENDED (0)
 #define SEA_RIG_AMP_COMMAND_IS_EXTENDED (0)
 #define SEA_RIG_ENCODER_FEEDBACK_IS_EXTENDED (0)
 #define SEA_RIG_AMP_STATUS_IS_EXTENDED (0)
@@ -89,24 +92,43 @@ extern "C" {
 #define SEA_RIG_HEARTBEAT_AMPLIFIER_CYCLE_TIME_MS (100u)
 
 /* Signal choices. */
-#define SEA_RIG_EMERGENCY_NODE_ID_HOST_CHOICE (0u)
-#define SEA_RIG_EMERGENCY_NODE_ID_ENCODER_CHOICE (1u)
-#define SEA_RIG_EMERGENCY_NODE_ID_AMPLIFIER_CHOICE (2u)
+#define SEA_RIG_EMERGENCY_AMPLIFIER_NODE_ID_HOST_CHOICE (0u)
+#define SEA_RIG_EMERGENCY_AMPLIFIER_NODE_ID_ENCODER_CHOICE (1u)
+#define SEA_RIG_EMERGENCY_AMPLIFIER_NODE_ID_AMPLIFIER_CHOICE (2u)
 
-#define SEA_RIG_EMERGENCY_ERROR_CODE_NO_ERROR_CHOICE (0u)
-#define SEA_RIG_EMERGENCY_ERROR_CODE_COMMAND_TIMEOUT_CHOICE (16u)
-#define SEA_RIG_EMERGENCY_ERROR_CODE_HOST_HEARTBEAT_LOST_CHOICE (17u)
-#define SEA_RIG_EMERGENCY_ERROR_CODE_BAD_E2_E_CHOICE (18u)
-#define SEA_RIG_EMERGENCY_ERROR_CODE_OVERCURRENT_CHOICE (32u)
-#define SEA_RIG_EMERGENCY_ERROR_CODE_OVERVELOCITY_CHOICE (33u)
-#define SEA_RIG_EMERGENCY_ERROR_CODE_UNDERVOLTAGE_CHOICE (34u)
-#define SEA_RIG_EMERGENCY_ERROR_CODE_OVERTEMPERATURE_CHOICE (35u)
-#define SEA_RIG_EMERGENCY_ERROR_CODE_MOTOR_ENCODER_ERROR_CHOICE (48u)
-#define SEA_RIG_EMERGENCY_ERROR_CODE_LOAD_ENCODER_ERROR_CHOICE (49u)
-#define SEA_RIG_EMERGENCY_ERROR_CODE_INTERNAL_CHOICE (64u)
+#define SEA_RIG_EMERGENCY_AMPLIFIER_ERROR_CODE_NO_ERROR_CHOICE (0u)
+#define SEA_RIG_EMERGENCY_AMPLIFIER_ERROR_CODE_COMMAND_TIMEOUT_CHOICE (16u)
+#define SEA_RIG_EMERGENCY_AMPLIFIER_ERROR_CODE_HOST_HEARTBEAT_LOST_CHOICE (17u)
+#define SEA_RIG_EMERGENCY_AMPLIFIER_ERROR_CODE_BAD_E2_E_CHOICE (18u)
+#define SEA_RIG_EMERGENCY_AMPLIFIER_ERROR_CODE_OVERCURRENT_CHOICE (32u)
+#define SEA_RIG_EMERGENCY_AMPLIFIER_ERROR_CODE_OVERVELOCITY_CHOICE (33u)
+#define SEA_RIG_EMERGENCY_AMPLIFIER_ERROR_CODE_UNDERVOLTAGE_CHOICE (34u)
+#define SEA_RIG_EMERGENCY_AMPLIFIER_ERROR_CODE_OVERTEMPERATURE_CHOICE (35u)
+#define SEA_RIG_EMERGENCY_AMPLIFIER_ERROR_CODE_MOTOR_ENCODER_ERROR_CHOICE (48u)
+#define SEA_RIG_EMERGENCY_AMPLIFIER_ERROR_CODE_LOAD_ENCODER_ERROR_CHOICE (49u)
+#define SEA_RIG_EMERGENCY_AMPLIFIER_ERROR_CODE_INTERNAL_CHOICE (64u)
 
-#define SEA_RIG_EMERGENCY_ACTIVE_CLEARED_CHOICE (0u)
-#define SEA_RIG_EMERGENCY_ACTIVE_RAISED_CHOICE (1u)
+#define SEA_RIG_EMERGENCY_AMPLIFIER_ACTIVE_CLEARED_CHOICE (0u)
+#define SEA_RIG_EMERGENCY_AMPLIFIER_ACTIVE_RAISED_CHOICE (1u)
+
+#define SEA_RIG_EMERGENCY_ENCODER_NODE_ID_HOST_CHOICE (0u)
+#define SEA_RIG_EMERGENCY_ENCODER_NODE_ID_ENCODER_CHOICE (1u)
+#define SEA_RIG_EMERGENCY_ENCODER_NODE_ID_AMPLIFIER_CHOICE (2u)
+
+#define SEA_RIG_EMERGENCY_ENCODER_ERROR_CODE_NO_ERROR_CHOICE (0u)
+#define SEA_RIG_EMERGENCY_ENCODER_ERROR_CODE_COMMAND_TIMEOUT_CHOICE (16u)
+#define SEA_RIG_EMERGENCY_ENCODER_ERROR_CODE_HOST_HEARTBEAT_LOST_CHOICE (17u)
+#define SEA_RIG_EMERGENCY_ENCODER_ERROR_CODE_BAD_E2_E_CHOICE (18u)
+#define SEA_RIG_EMERGENCY_ENCODER_ERROR_CODE_OVERCURRENT_CHOICE (32u)
+#define SEA_RIG_EMERGENCY_ENCODER_ERROR_CODE_OVERVELOCITY_CHOICE (33u)
+#define SEA_RIG_EMERGENCY_ENCODER_ERROR_CODE_UNDERVOLTAGE_CHOICE (34u)
+#define SEA_RIG_EMERGENCY_ENCODER_ERROR_CODE_OVERTEMPERATURE_CHOICE (35u)
+#define SEA_RIG_EMERGENCY_ENCODER_ERROR_CODE_MOTOR_ENCODER_ERROR_CHOICE (48u)
+#define SEA_RIG_EMERGENCY_ENCODER_ERROR_CODE_LOAD_ENCODER_ERROR_CHOICE (49u)
+#define SEA_RIG_EMERGENCY_ENCODER_ERROR_CODE_INTERNAL_CHOICE (64u)
+
+#define SEA_RIG_EMERGENCY_ENCODER_ACTIVE_CLEARED_CHOICE (0u)
+#define SEA_RIG_EMERGENCY_ENCODER_ACTIVE_RAISED_CHOICE (1u)
 
 #define SEA_RIG_AMP_COMMAND_ENABLE_DISABLE_CHOICE (0u)
 #define SEA_RIG_AMP_COMMAND_ENABLE_ENABLE_CHOICE (1u)
@@ -141,7 +163,8 @@ extern "C" {
 
 /* Frame Names. */
 #define SEA_RIG_SYNC_NAME "Sync"
-#define SEA_RIG_EMERGENCY_NAME "Emergency"
+#define SEA_RIG_EMERGENCY_AMPLIFIER_NAME "EmergencyAmplifier"
+#define SEA_RIG_EMERGENCY_ENCODER_NAME "EmergencyEncoder"
 #define SEA_RIG_AMP_COMMAND_NAME "AmpCommand"
 #define SEA_RIG_ENCODER_FEEDBACK_NAME "EncoderFeedback"
 #define SEA_RIG_AMP_STATUS_NAME "AmpStatus"
@@ -156,12 +179,18 @@ extern "C" {
 #define SEA_RIG_SYNC_CRC_NAME "CRC"
 #define SEA_RIG_SYNC_ALIVE_COUNTER_NAME "AliveCounter"
 #define SEA_RIG_SYNC_CYCLE_COUNTER_NAME "CycleCounter"
-#define SEA_RIG_EMERGENCY_CRC_NAME "CRC"
-#define SEA_RIG_EMERGENCY_ALIVE_COUNTER_NAME "AliveCounter"
-#define SEA_RIG_EMERGENCY_NODE_ID_NAME "NodeId"
-#define SEA_RIG_EMERGENCY_ERROR_CODE_NAME "ErrorCode"
-#define SEA_RIG_EMERGENCY_FAULT_BITS_NAME "FaultBits"
-#define SEA_RIG_EMERGENCY_ACTIVE_NAME "Active"
+#define SEA_RIG_EMERGENCY_AMPLIFIER_CRC_NAME "CRC"
+#define SEA_RIG_EMERGENCY_AMPLIFIER_ALIVE_COUNTER_NAME "AliveCounter"
+#define SEA_RIG_EMERGENCY_AMPLIFIER_NODE_ID_NAME "NodeId"
+#define SEA_RIG_EMERGENCY_AMPLIFIER_ERROR_CODE_NAME "ErrorCode"
+#define SEA_RIG_EMERGENCY_AMPLIFIER_FAULT_BITS_NAME "FaultBits"
+#define SEA_RIG_EMERGENCY_AMPLIFIER_ACTIVE_NAME "Active"
+#define SEA_RIG_EMERGENCY_ENCODER_CRC_NAME "CRC"
+#define SEA_RIG_EMERGENCY_ENCODER_ALIVE_COUNTER_NAME "AliveCounter"
+#define SEA_RIG_EMERGENCY_ENCODER_NODE_ID_NAME "NodeId"
+#define SEA_RIG_EMERGENCY_ENCODER_ERROR_CODE_NAME "ErrorCode"
+#define SEA_RIG_EMERGENCY_ENCODER_FAULT_BITS_NAME "FaultBits"
+#define SEA_RIG_EMERGENCY_ENCODER_ACTIVE_NAME "Active"
 #define SEA_RIG_AMP_COMMAND_CRC_NAME "CRC"
 #define SEA_RIG_AMP_COMMAND_ALIVE_COUNTER_NAME "AliveCounter"
 #define SEA_RIG_AMP_COMMAND_ENABLE_NAME "Enable"
@@ -255,13 +284,13 @@ struct sea_rig_sync_t {
 };
 
 /**
- * Signals in message Emergency.
+ * Signals in message EmergencyAmplifier.
  *
- * Sent by a node on every fault edge (Active=1 when raised, Active=0 when cleared).
+ * Sent by the amplifier on every fault edge (Active=1 when raised, Active=0 when cleared).
  *
  * All signal values are as on the CAN bus.
  */
-struct sea_rig_emergency_t {
+struct sea_rig_emergency_amplifier_t {
     /**
      * Range: 0..255 (0..255 -)
      * Scale: 1
@@ -277,7 +306,60 @@ struct sea_rig_emergency_t {
     uint8_t alive_counter;
 
     /**
-     * Node that raised the emergency.
+     * Node that raised the emergency (AMPLIFIER).
+     *
+     * Range: 0..15 (0..15 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t node_id;
+
+    /**
+     * Range: 0..65535 (0..65535 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint16_t error_code;
+
+    /**
+     * Range: 0..255 (0..255 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t fault_bits;
+
+    /**
+     * Range: 0..1 (0..1 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t active;
+};
+
+/**
+ * Signals in message EmergencyEncoder.
+ *
+ * Sent by the encoder board on every encoder-error edge (Active=1 when raised, Active=0 when cleared).
+ *
+ * All signal values are as on the CAN bus.
+ */
+struct sea_rig_emergency_encoder_t {
+    /**
+     * Range: 0..255 (0..255 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t crc;
+
+    /**
+     * Range: 0..15 (0..15 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t alive_counter;
+
+    /**
+     * Node that raised the emergency (ENCODER).
      *
      * Range: 0..15 (0..15 -)
      * Scale: 1
@@ -973,7 +1055,7 @@ bool sea_rig_sync_cycle_counter_is_in_range(uint32_t value);
 bool sea_rig_sync_cycle_counter_is_in_phys_range(double value);
 
 /**
- * Pack message Emergency.
+ * Pack message EmergencyAmplifier.
  *
  * @param[out] dst_p Buffer to pack the message into.
  * @param[in] src_p Data to pack.
@@ -981,13 +1063,13 @@ bool sea_rig_sync_cycle_counter_is_in_phys_range(double value);
  *
  * @return Size of packed data, or negative error code.
  */
-int sea_rig_emergency_pack(
+int sea_rig_emergency_amplifier_pack(
     uint8_t *dst_p,
-    const struct sea_rig_emergency_t *src_p,
+    const struct sea_rig_emergency_amplifier_t *src_p,
     size_t size);
 
 /**
- * Unpack message Emergency.
+ * Unpack message EmergencyAmplifier.
  *
  * @param[out] dst_p Object to unpack the message into.
  * @param[in] src_p Message to unpack.
@@ -995,19 +1077,19 @@ int sea_rig_emergency_pack(
  *
  * @return zero(0) or negative error code.
  */
-int sea_rig_emergency_unpack(
-    struct sea_rig_emergency_t *dst_p,
+int sea_rig_emergency_amplifier_unpack(
+    struct sea_rig_emergency_amplifier_t *dst_p,
     const uint8_t *src_p,
     size_t size);
 
 /**
- * Init message fields to default values from Emergency.
+ * Init message fields to default values from EmergencyAmplifier.
  *
  * @param[in] msg_p Message to init.
  *
  * @return zero(0) on success or (-1) in case of nullptr argument.
  */
-int sea_rig_emergency_init(struct sea_rig_emergency_t *msg_p);
+int sea_rig_emergency_amplifier_init(struct sea_rig_emergency_amplifier_t *msg_p);
 
 /**
  * Encode given signal by applying scaling and offset.
@@ -1016,7 +1098,7 @@ int sea_rig_emergency_init(struct sea_rig_emergency_t *msg_p);
  *
  * @return Encoded signal.
  */
-uint8_t sea_rig_emergency_crc_encode(double value);
+uint8_t sea_rig_emergency_amplifier_crc_encode(double value);
 
 /**
  * Decode given signal by applying scaling and offset.
@@ -1025,7 +1107,7 @@ uint8_t sea_rig_emergency_crc_encode(double value);
  *
  * @return Decoded signal.
  */
-double sea_rig_emergency_crc_decode(uint8_t value);
+double sea_rig_emergency_amplifier_crc_decode(uint8_t value);
 
 /**
  * Check that given signal is in allowed range.
@@ -1034,7 +1116,7 @@ double sea_rig_emergency_crc_decode(uint8_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool sea_rig_emergency_crc_is_in_range(uint8_t value);
+bool sea_rig_emergency_amplifier_crc_is_in_range(uint8_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -1047,7 +1129,7 @@ bool sea_rig_emergency_crc_is_in_range(uint8_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool sea_rig_emergency_crc_is_in_phys_range(double value);
+bool sea_rig_emergency_amplifier_crc_is_in_phys_range(double value);
 
 /**
  * Encode given signal by applying scaling and offset.
@@ -1056,7 +1138,7 @@ bool sea_rig_emergency_crc_is_in_phys_range(double value);
  *
  * @return Encoded signal.
  */
-uint8_t sea_rig_emergency_alive_counter_encode(double value);
+uint8_t sea_rig_emergency_amplifier_alive_counter_encode(double value);
 
 /**
  * Decode given signal by applying scaling and offset.
@@ -1065,7 +1147,7 @@ uint8_t sea_rig_emergency_alive_counter_encode(double value);
  *
  * @return Decoded signal.
  */
-double sea_rig_emergency_alive_counter_decode(uint8_t value);
+double sea_rig_emergency_amplifier_alive_counter_decode(uint8_t value);
 
 /**
  * Check that given signal is in allowed range.
@@ -1074,7 +1156,7 @@ double sea_rig_emergency_alive_counter_decode(uint8_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool sea_rig_emergency_alive_counter_is_in_range(uint8_t value);
+bool sea_rig_emergency_amplifier_alive_counter_is_in_range(uint8_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -1087,7 +1169,7 @@ bool sea_rig_emergency_alive_counter_is_in_range(uint8_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool sea_rig_emergency_alive_counter_is_in_phys_range(double value);
+bool sea_rig_emergency_amplifier_alive_counter_is_in_phys_range(double value);
 
 /**
  * Encode given signal by applying scaling and offset.
@@ -1096,7 +1178,7 @@ bool sea_rig_emergency_alive_counter_is_in_phys_range(double value);
  *
  * @return Encoded signal.
  */
-uint8_t sea_rig_emergency_node_id_encode(double value);
+uint8_t sea_rig_emergency_amplifier_node_id_encode(double value);
 
 /**
  * Decode given signal by applying scaling and offset.
@@ -1105,7 +1187,7 @@ uint8_t sea_rig_emergency_node_id_encode(double value);
  *
  * @return Decoded signal.
  */
-double sea_rig_emergency_node_id_decode(uint8_t value);
+double sea_rig_emergency_amplifier_node_id_decode(uint8_t value);
 
 /**
  * Check that given signal is in allowed range.
@@ -1114,7 +1196,7 @@ double sea_rig_emergency_node_id_decode(uint8_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool sea_rig_emergency_node_id_is_in_range(uint8_t value);
+bool sea_rig_emergency_amplifier_node_id_is_in_range(uint8_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -1127,7 +1209,7 @@ bool sea_rig_emergency_node_id_is_in_range(uint8_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool sea_rig_emergency_node_id_is_in_phys_range(double value);
+bool sea_rig_emergency_amplifier_node_id_is_in_phys_range(double value);
 
 /**
  * Encode given signal by applying scaling and offset.
@@ -1136,7 +1218,7 @@ bool sea_rig_emergency_node_id_is_in_phys_range(double value);
  *
  * @return Encoded signal.
  */
-uint16_t sea_rig_emergency_error_code_encode(double value);
+uint16_t sea_rig_emergency_amplifier_error_code_encode(double value);
 
 /**
  * Decode given signal by applying scaling and offset.
@@ -1145,7 +1227,7 @@ uint16_t sea_rig_emergency_error_code_encode(double value);
  *
  * @return Decoded signal.
  */
-double sea_rig_emergency_error_code_decode(uint16_t value);
+double sea_rig_emergency_amplifier_error_code_decode(uint16_t value);
 
 /**
  * Check that given signal is in allowed range.
@@ -1154,7 +1236,7 @@ double sea_rig_emergency_error_code_decode(uint16_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool sea_rig_emergency_error_code_is_in_range(uint16_t value);
+bool sea_rig_emergency_amplifier_error_code_is_in_range(uint16_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -1167,7 +1249,7 @@ bool sea_rig_emergency_error_code_is_in_range(uint16_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool sea_rig_emergency_error_code_is_in_phys_range(double value);
+bool sea_rig_emergency_amplifier_error_code_is_in_phys_range(double value);
 
 /**
  * Encode given signal by applying scaling and offset.
@@ -1176,7 +1258,7 @@ bool sea_rig_emergency_error_code_is_in_phys_range(double value);
  *
  * @return Encoded signal.
  */
-uint8_t sea_rig_emergency_fault_bits_encode(double value);
+uint8_t sea_rig_emergency_amplifier_fault_bits_encode(double value);
 
 /**
  * Decode given signal by applying scaling and offset.
@@ -1185,7 +1267,7 @@ uint8_t sea_rig_emergency_fault_bits_encode(double value);
  *
  * @return Decoded signal.
  */
-double sea_rig_emergency_fault_bits_decode(uint8_t value);
+double sea_rig_emergency_amplifier_fault_bits_decode(uint8_t value);
 
 /**
  * Check that given signal is in allowed range.
@@ -1194,7 +1276,7 @@ double sea_rig_emergency_fault_bits_decode(uint8_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool sea_rig_emergency_fault_bits_is_in_range(uint8_t value);
+bool sea_rig_emergency_amplifier_fault_bits_is_in_range(uint8_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -1207,7 +1289,7 @@ bool sea_rig_emergency_fault_bits_is_in_range(uint8_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool sea_rig_emergency_fault_bits_is_in_phys_range(double value);
+bool sea_rig_emergency_amplifier_fault_bits_is_in_phys_range(double value);
 
 /**
  * Encode given signal by applying scaling and offset.
@@ -1216,7 +1298,7 @@ bool sea_rig_emergency_fault_bits_is_in_phys_range(double value);
  *
  * @return Encoded signal.
  */
-uint8_t sea_rig_emergency_active_encode(double value);
+uint8_t sea_rig_emergency_amplifier_active_encode(double value);
 
 /**
  * Decode given signal by applying scaling and offset.
@@ -1225,7 +1307,7 @@ uint8_t sea_rig_emergency_active_encode(double value);
  *
  * @return Decoded signal.
  */
-double sea_rig_emergency_active_decode(uint8_t value);
+double sea_rig_emergency_amplifier_active_decode(uint8_t value);
 
 /**
  * Check that given signal is in allowed range.
@@ -1234,7 +1316,7 @@ double sea_rig_emergency_active_decode(uint8_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool sea_rig_emergency_active_is_in_range(uint8_t value);
+bool sea_rig_emergency_amplifier_active_is_in_range(uint8_t value);
 
 /**
  * Check that given physical value is in allowed range before encoding.
@@ -1247,7 +1329,284 @@ bool sea_rig_emergency_active_is_in_range(uint8_t value);
  *
  * @return true if in range, false otherwise.
  */
-bool sea_rig_emergency_active_is_in_phys_range(double value);
+bool sea_rig_emergency_amplifier_active_is_in_phys_range(double value);
+
+/**
+ * Pack message EmergencyEncoder.
+ *
+ * @param[out] dst_p Buffer to pack the message into.
+ * @param[in] src_p Data to pack.
+ * @param[in] size Size of dst_p.
+ *
+ * @return Size of packed data, or negative error code.
+ */
+int sea_rig_emergency_encoder_pack(
+    uint8_t *dst_p,
+    const struct sea_rig_emergency_encoder_t *src_p,
+    size_t size);
+
+/**
+ * Unpack message EmergencyEncoder.
+ *
+ * @param[out] dst_p Object to unpack the message into.
+ * @param[in] src_p Message to unpack.
+ * @param[in] size Size of src_p.
+ *
+ * @return zero(0) or negative error code.
+ */
+int sea_rig_emergency_encoder_unpack(
+    struct sea_rig_emergency_encoder_t *dst_p,
+    const uint8_t *src_p,
+    size_t size);
+
+/**
+ * Init message fields to default values from EmergencyEncoder.
+ *
+ * @param[in] msg_p Message to init.
+ *
+ * @return zero(0) on success or (-1) in case of nullptr argument.
+ */
+int sea_rig_emergency_encoder_init(struct sea_rig_emergency_encoder_t *msg_p);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t sea_rig_emergency_encoder_crc_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double sea_rig_emergency_encoder_crc_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool sea_rig_emergency_encoder_crc_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool sea_rig_emergency_encoder_crc_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t sea_rig_emergency_encoder_alive_counter_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double sea_rig_emergency_encoder_alive_counter_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool sea_rig_emergency_encoder_alive_counter_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool sea_rig_emergency_encoder_alive_counter_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t sea_rig_emergency_encoder_node_id_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double sea_rig_emergency_encoder_node_id_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool sea_rig_emergency_encoder_node_id_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool sea_rig_emergency_encoder_node_id_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint16_t sea_rig_emergency_encoder_error_code_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double sea_rig_emergency_encoder_error_code_decode(uint16_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool sea_rig_emergency_encoder_error_code_is_in_range(uint16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool sea_rig_emergency_encoder_error_code_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t sea_rig_emergency_encoder_fault_bits_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double sea_rig_emergency_encoder_fault_bits_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool sea_rig_emergency_encoder_fault_bits_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool sea_rig_emergency_encoder_fault_bits_is_in_phys_range(double value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t sea_rig_emergency_encoder_active_encode(double value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+double sea_rig_emergency_encoder_active_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool sea_rig_emergency_encoder_active_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool sea_rig_emergency_encoder_active_is_in_phys_range(double value);
 
 /**
  * Pack message AmpCommand.

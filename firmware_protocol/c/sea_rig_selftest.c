@@ -31,17 +31,29 @@ static int pack(uint32_t frame_id, const double *values, int n_values, uint8_t *
         msg.cycle_counter = sea_rig_sync_cycle_counter_encode(values[2]);
         return sea_rig_sync_pack(frame, &msg, 8);
     }
-    case SEA_RIG_EMERGENCY_FRAME_ID: {
-        struct sea_rig_emergency_t msg;
-        sea_rig_emergency_init(&msg);
+    case SEA_RIG_EMERGENCY_AMPLIFIER_FRAME_ID: {
+        struct sea_rig_emergency_amplifier_t msg;
+        sea_rig_emergency_amplifier_init(&msg);
         if (n_values != 6) return -1;
-        msg.crc = sea_rig_emergency_crc_encode(values[0]);
-        msg.alive_counter = sea_rig_emergency_alive_counter_encode(values[1]);
-        msg.node_id = sea_rig_emergency_node_id_encode(values[2]);
-        msg.error_code = sea_rig_emergency_error_code_encode(values[3]);
-        msg.fault_bits = sea_rig_emergency_fault_bits_encode(values[4]);
-        msg.active = sea_rig_emergency_active_encode(values[5]);
-        return sea_rig_emergency_pack(frame, &msg, 8);
+        msg.crc = sea_rig_emergency_amplifier_crc_encode(values[0]);
+        msg.alive_counter = sea_rig_emergency_amplifier_alive_counter_encode(values[1]);
+        msg.node_id = sea_rig_emergency_amplifier_node_id_encode(values[2]);
+        msg.error_code = sea_rig_emergency_amplifier_error_code_encode(values[3]);
+        msg.fault_bits = sea_rig_emergency_amplifier_fault_bits_encode(values[4]);
+        msg.active = sea_rig_emergency_amplifier_active_encode(values[5]);
+        return sea_rig_emergency_amplifier_pack(frame, &msg, 8);
+    }
+    case SEA_RIG_EMERGENCY_ENCODER_FRAME_ID: {
+        struct sea_rig_emergency_encoder_t msg;
+        sea_rig_emergency_encoder_init(&msg);
+        if (n_values != 6) return -1;
+        msg.crc = sea_rig_emergency_encoder_crc_encode(values[0]);
+        msg.alive_counter = sea_rig_emergency_encoder_alive_counter_encode(values[1]);
+        msg.node_id = sea_rig_emergency_encoder_node_id_encode(values[2]);
+        msg.error_code = sea_rig_emergency_encoder_error_code_encode(values[3]);
+        msg.fault_bits = sea_rig_emergency_encoder_fault_bits_encode(values[4]);
+        msg.active = sea_rig_emergency_encoder_active_encode(values[5]);
+        return sea_rig_emergency_encoder_pack(frame, &msg, 8);
     }
     case SEA_RIG_AMP_COMMAND_FRAME_ID: {
         struct sea_rig_amp_command_t msg;
@@ -173,16 +185,28 @@ static int unpack(uint32_t frame_id, const uint8_t *frame)
         printf(" %.17g", sea_rig_sync_cycle_counter_decode(msg.cycle_counter));
         return 0;
     }
-    case SEA_RIG_EMERGENCY_FRAME_ID: {
-        struct sea_rig_emergency_t msg;
-        sea_rig_emergency_init(&msg);
-        if (sea_rig_emergency_unpack(&msg, frame, 8) < 0) return -1;
-        printf(" %.17g", sea_rig_emergency_crc_decode(msg.crc));
-        printf(" %.17g", sea_rig_emergency_alive_counter_decode(msg.alive_counter));
-        printf(" %.17g", sea_rig_emergency_node_id_decode(msg.node_id));
-        printf(" %.17g", sea_rig_emergency_error_code_decode(msg.error_code));
-        printf(" %.17g", sea_rig_emergency_fault_bits_decode(msg.fault_bits));
-        printf(" %.17g", sea_rig_emergency_active_decode(msg.active));
+    case SEA_RIG_EMERGENCY_AMPLIFIER_FRAME_ID: {
+        struct sea_rig_emergency_amplifier_t msg;
+        sea_rig_emergency_amplifier_init(&msg);
+        if (sea_rig_emergency_amplifier_unpack(&msg, frame, 8) < 0) return -1;
+        printf(" %.17g", sea_rig_emergency_amplifier_crc_decode(msg.crc));
+        printf(" %.17g", sea_rig_emergency_amplifier_alive_counter_decode(msg.alive_counter));
+        printf(" %.17g", sea_rig_emergency_amplifier_node_id_decode(msg.node_id));
+        printf(" %.17g", sea_rig_emergency_amplifier_error_code_decode(msg.error_code));
+        printf(" %.17g", sea_rig_emergency_amplifier_fault_bits_decode(msg.fault_bits));
+        printf(" %.17g", sea_rig_emergency_amplifier_active_decode(msg.active));
+        return 0;
+    }
+    case SEA_RIG_EMERGENCY_ENCODER_FRAME_ID: {
+        struct sea_rig_emergency_encoder_t msg;
+        sea_rig_emergency_encoder_init(&msg);
+        if (sea_rig_emergency_encoder_unpack(&msg, frame, 8) < 0) return -1;
+        printf(" %.17g", sea_rig_emergency_encoder_crc_decode(msg.crc));
+        printf(" %.17g", sea_rig_emergency_encoder_alive_counter_decode(msg.alive_counter));
+        printf(" %.17g", sea_rig_emergency_encoder_node_id_decode(msg.node_id));
+        printf(" %.17g", sea_rig_emergency_encoder_error_code_decode(msg.error_code));
+        printf(" %.17g", sea_rig_emergency_encoder_fault_bits_decode(msg.fault_bits));
+        printf(" %.17g", sea_rig_emergency_encoder_active_decode(msg.active));
         return 0;
     }
     case SEA_RIG_AMP_COMMAND_FRAME_ID: {
