@@ -50,6 +50,8 @@ PAPER = {
 
 #: Simulated seconds of the shortened (``--short``) runs: the first pull and its release.
 SHORT_DURATION = 7.0
+#: "Above a limit" means above it by more than float round-off (E_p = E_max exactly when limited).
+ABOVE = 1.0 + 1e-9
 #: After a release, the actuation power must be back under P_max within this time (s)
 #: for the report to call it "converging quickly".
 CONVERGENCE_WINDOW = 1.0
@@ -121,9 +123,9 @@ def analyse(log_path: Path, config: Config, scenario: Scenario) -> Metrics:
         tau_peak=float(np.nanmax(np.abs(state["tau"]))),
         P_act_peak=float(np.nanmax(energy["P_act"])),
         P_act_true_peak=float(np.nanmax(p_true)) if p_true.size else float("nan"),
-        time_above_E=float(np.sum(energy["E_p"] > e_max) * dt),
-        time_above_P=float(np.sum(energy["P_act"] > p_max) * dt),
-        time_above_P_true=float(np.sum(p_true > p_max) * dt),
+        time_above_E=float(np.sum(energy["E_p"] > e_max * ABOVE) * dt),
+        time_above_P=float(np.sum(energy["P_act"] > p_max * ABOVE) * dt),
+        time_above_P_true=float(np.sum(p_true > p_max * ABOVE) * dt),
         longest_P_excursion=_excursions(t, energy["P_act"] > p_max),
         longest_P_excursion_true=_excursions(tt, p_true > p_max) if p_true.size else float("nan"),
         P_after_release=after,
