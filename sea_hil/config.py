@@ -176,10 +176,12 @@ def to_mapping(obj: Any) -> Any:
 class FrictionConfig:
     """Friction at the flywheel (motor side) and at the load; smooth Coulomb (tanh)."""
 
-    motor_viscous: float = param(unit="Nm s/rad", ge=0.0, le=1.0)
-    motor_coulomb: float = param(unit="Nm", ge=0.0, le=1.0)
-    load_viscous: float = param(unit="Nm s/rad", ge=0.0, le=1.0)
-    load_coulomb: float = param(unit="Nm", ge=0.0, le=1.0)
+    motor_viscous: float = param(unit="Nm s/rad", ge=0.0, le=1.0,
+                                 doc="viscous friction of motor + belt, at the flywheel")
+    motor_coulomb: float = param(unit="Nm", ge=0.0, le=1.0,
+                                 doc="Coulomb friction of motor + belt, at the flywheel")
+    load_viscous: float = param(unit="Nm s/rad", ge=0.0, le=1.0, doc="viscous friction of the load bearing")
+    load_coulomb: float = param(unit="Nm", ge=0.0, le=1.0, doc="Coulomb friction of the load bearing")
     coulomb_velocity: float = param(
         unit="rad/s", gt=0.0, le=10.0,
         doc="velocity scale of the tanh that smooths Coulomb friction",
@@ -207,9 +209,9 @@ class EncoderConfig:
     """Incremental encoders on the motor shaft and on the load."""
 
     motor_counts_per_rev: int = param(unit="counts/rev", ge=1, le=1 << 20, doc="on the motor shaft")
-    load_counts_per_rev: int = param(unit="counts/rev", ge=1, le=1 << 20)
-    noise_counts: float = param(0.0, unit="counts", ge=0.0, le=100.0, doc="std of additive noise (0 = off)")
-    noise_seed: int = param(1, ge=0, doc="seed of the measurement-noise generator")
+    load_counts_per_rev: int = param(unit="counts/rev", ge=1, le=1 << 20, doc="on the load")
+    noise_counts: float = param(unit="counts", ge=0.0, le=100.0, doc="std of additive noise (0 = off)")
+    noise_seed: int = param(ge=0, doc="seed of the measurement-noise generator")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -220,8 +222,9 @@ class AmplifierConfig:
     current_limit: float = param(unit="A", gt=0.0, le=32.0, doc="hardware saturation of the amplifier")
     current_time_constant: float = param(unit="s", ge=0.0, le=0.1, doc="first-order current-loop lag")
     command_timeout: float = param(unit="s", ge=0.001, le=1.0, doc="power-on command watchdog")
-    host_heartbeat_timeout: float = param(unit="s", ge=0.01, le=10.0)
-    supply_voltage: float = param(24.0, unit="V", gt=0.0, le=50.0)
+    host_heartbeat_timeout: float = param(unit="s", ge=0.01, le=10.0,
+                                          doc="amplifier faults when host heartbeats stop this long")
+    supply_voltage: float = param(unit="V", gt=0.0, le=50.0, doc="reported in AmpStatus.BusVoltage")
     max_velocity: float = param(unit="rad/s", gt=0.0, doc="overvelocity trip, flywheel speed")
 
 
@@ -229,10 +232,10 @@ class AmplifierConfig:
 class BusConfig:
     """Where the rig is: any python-can interface and channel."""
 
-    interface: str = param("virtual")
-    channel: str = param("sea-hil")
-    bitrate: int = param(1_000_000, unit="bit/s", ge=10_000, le=1_000_000)
-    axis: int = param(0, ge=0, le=15, doc="axis number carried in the low bits of every frame ID")
+    interface: str = param(doc="python-can interface: virtual, socketcan, remote, pcan, kvaser, ...")
+    channel: str = param(doc="python-can channel, e.g. can0, vcan0, ws://127.0.0.1:54701/")
+    bitrate: int = param(unit="bit/s", ge=10_000, le=1_000_000, doc="classic CAN bit rate")
+    axis: int = param(ge=0, le=15, doc="axis number carried in the low bits of every frame ID")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -242,7 +245,7 @@ class RigConfig:
     plant: PlantConfig = param()
     encoders: EncoderConfig = param()
     amplifier: AmplifierConfig = param()
-    control_rate: float = param(unit="Hz", ge=10.0, le=10_000.0)
+    control_rate: float = param(unit="Hz", ge=10.0, le=10_000.0, doc="control loop rate (Table II: 200 Hz)")
     bus: BusConfig = param()
 
     @property
@@ -274,21 +277,22 @@ class ImpedanceConfig:
 
     nominal_stiffness_ratio: float = param(unit="-", ge=0.0, le=2.0, doc="K_nominal / k (paper: 0.5)")
     damping_ratio: float = param(unit="-", ge=0.0, le=10.0, doc="zeta of eq. (18)")
-    torque_law: TorqueLaw = param(TorqueLaw.CASCADED)
+    torque_law: TorqueLaw = param(doc="cascaded: (9) + (11); intrinsic: K = k, (13)-(15)")
 
 
 @dataclass(frozen=True, kw_only=True)
 class SafetyConfig:
     """Energy and power limits of eqs. (16)-(19) and Table I."""
 
-    modulation: SafetyMode = param(SafetyMode.ON)
+    modulation: SafetyMode = param(doc="on: eqs. (16)-(19); off: nominal K and D (first experiment)")
     energy_max: float = param(unit="J", ge=0.0, le=100.0, doc="E_p^max")
     power_max: float = param(unit="W", ge=0.0, le=1000.0, doc="P_act^max")
     dissipative_damping: float = param(
         0.04, unit="Nm s/rad", ge=0.0, le=10.0,
         doc="D in the strictly dissipative mode (E_max = P_max = 0, K = 0): (18) would give 0",
     )
-    allow_unsafe_table1_combination: bool = param(False)
+    allow_unsafe_table1_combination: bool = param(False,
+                                                  doc="UNSAFE: accept the undesirable cells of Table I")
 
     def validate(self, source: str, prefix: str) -> None:
         """Reject the 'undesirable' cells of Table I unless explicitly allowed."""
@@ -311,10 +315,10 @@ class SafetyConfig:
 class TorqueLoopConfig:
     """Torque control (9): tau_m = Kp (tau* - tau) + Kd (dtau* - dtau) + tau_ff."""
 
-    kp: float = param(unit="Nm/Nm", ge=0.0, le=100.0)
-    kd: float = param(unit="s", ge=0.0, le=1.0)
-    feedforward_scale: float = param(1.0, unit="-", ge=0.0, le=1.0, doc="scales tau_ff (1 = eq. 11)")
-    higher_derivatives: bool = param(False, doc="use estimated q_dd, q_ddd in (11)/(14)")
+    kp: float = param(unit="Nm/Nm", ge=0.0, le=100.0, doc="proportional torque gain of (9)")
+    kd: float = param(unit="s", ge=0.0, le=1.0, doc="torque-rate gain of (9)")
+    feedforward_scale: float = param(unit="-", ge=0.0, le=1.0, doc="scales tau_ff (1 = eq. 11)")
+    higher_derivatives: bool = param(doc="use estimated q_dd, q_ddd in (11)/(14)")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -330,7 +334,7 @@ class MonitorConfig:
 
     window: float = param(unit="s", gt=0.0, le=60.0, doc="sliding window of the classifier")
     tolerance: float = param(unit="J", ge=0.0, le=10.0, doc="energy below which the balance counts as equal")
-    relative_tolerance: float = param(0.0, unit="-", ge=0.0, le=1.0,
+    relative_tolerance: float = param(unit="-", ge=0.0, le=1.0,
                                       doc="added tolerance per J exchanged through the ports in the window")
 
 
@@ -353,29 +357,31 @@ class ControllerConfig:
 class SupervisorConfig:
     """``configs/supervisor.yaml``: host-side watchdogs and stop behaviour."""
 
-    max_missed_samples: int = param(2, ge=0, le=100)
-    heartbeat_timeout_periods: float = param(3.0, ge=1.0, le=100.0, doc="in heartbeat periods")
-    stall_timeout_periods: float = param(3.0, ge=1.0, le=100.0, doc="in control periods")
-    max_consecutive_overruns: int = param(5, ge=1, le=10_000)
-    feedback_deadline: float = param(0.5, unit="periods", gt=0.0, lt=1.0,
+    max_missed_samples: int = param(ge=0, le=100,
+                                    doc="consecutive bad feedback samples bridged; one more: category 0")
+    heartbeat_timeout_periods: float = param(ge=1.0, le=100.0, doc="in heartbeat periods")
+    stall_timeout_periods: float = param(ge=1.0, le=100.0, doc="in control periods")
+    max_consecutive_overruns: int = param(ge=1, le=10_000,
+                                          doc="consecutive loop overruns before a category 1 stop")
+    feedback_deadline: float = param(unit="periods", gt=0.0, lt=1.0,
                                       doc="wait for this cycle's feedback up to this fraction of a period")
-    energy_margin: float = param(0.10, unit="-", ge=0.0, le=10.0, doc="relative margin above E_max / P_max")
-    energy_violation_time: float = param(0.5, unit="s", ge=0.0, le=60.0)
-    stop_active_behaviour: bool = param(True,
-                                        doc="category 1 stop when the monitor observes active behaviour")
+    energy_margin: float = param(unit="-", ge=0.0, le=10.0, doc="relative margin above E_max / P_max")
+    energy_violation_time: float = param(unit="s", ge=0.0, le=60.0,
+                                         doc="how long E_p / P_act may exceed limit + margin")
+    stop_active_behaviour: bool = param(doc="category 1 stop when the monitor observes active behaviour")
     max_velocity: float = param(unit="rad/s", gt=0.0, doc="plausibility: fastest believable encoder speed")
     max_torque: float = param(unit="Nm", gt=0.0, doc="plausibility: largest believable spring torque")
-    category1_duration: float = param(1.0, unit="s", gt=0.0, le=60.0,
+    category1_duration: float = param(unit="s", gt=0.0, le=60.0,
                                       doc="damping-only phase before torque off")
     category1_damping: float = param(unit="Nm s/rad", ge=0.0, doc="D during the category 1 stop (K = 0)")
-    model_check_window: float = param(0.05, unit="s", gt=0.0, le=1.0,
+    model_check_window: float = param(unit="s", gt=0.0, le=1.0,
                                       doc="window of the motor-side momentum check (eq. 3)")
-    model_check_tolerance: float = param(0.005, unit="Nm s", gt=0.0, le=1.0,
+    model_check_tolerance: float = param(unit="Nm s", gt=0.0, le=1.0,
                                          doc="momentum residual allowed over the window, plus friction")
-    model_check_relative: float = param(0.2, unit="-", ge=0.0, le=1.0,
+    model_check_relative: float = param(unit="-", ge=0.0, le=1.0,
                                         doc="plus this share of the net torque impulse (Kt, B uncertainty)")
-    bringup_timeout: float = param(2.0, unit="s", gt=0.0, le=60.0)
-    post_stop_observation: float = param(0.25, unit="s", ge=0.0, le=60.0,
+    bringup_timeout: float = param(unit="s", gt=0.0, le=60.0, doc="wait for each bring-up step")
+    post_stop_observation: float = param(unit="s", ge=0.0, le=60.0,
                                          doc="Sync with torque off after a stop: the log shows its effect")
 
 
