@@ -16,7 +16,7 @@ import subprocess
 import pytest
 
 from sea_hil.config import load_config
-from sea_hil.protocol import AmpFault, AmpState, Emergency, ErrorCode, Node
+from sea_hil.protocol import AmpCommand, AmpFault, AmpState, Emergency, ErrorCode, Node
 
 pytestmark = [pytest.mark.slow, pytest.mark.realtime]
 
@@ -80,7 +80,7 @@ def test_clean_cross_process_run_ends_normally(remote_server, observers, crosspr
     assert "END_OF_RUN" in out and "cycles           400" in out, out
     # The driver's last word to the amplifier is a disable, and the amplifier never faulted.
     frames = observer.snapshot()
-    commands = [f.payload for f in frames if type(f.payload).__name__ == "AmpCommand"]
+    commands = [f.payload for f in frames if isinstance(f.payload, AmpCommand)]
     assert commands and any(c.enable for c in commands) and not commands[-1].enable
     assert not [f for f in frames if isinstance(f.payload, Emergency) and f.payload.active], \
         "no fault edge in a clean run"

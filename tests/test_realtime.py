@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import can
+import can.interfaces.virtual
 import pytest
 
 from sea_hil.config import load_config
