@@ -353,6 +353,7 @@ class Driver:
         timeout = cfg.supervisor.bringup_timeout
         self._t0 = self.clock.now()
         self._event("INFO", self.supervisor.start_bringup(self._t0).text)
+        self._log_supervisor(True)
         self._host_state = NodeState.PREOP
         major, _minor = self.codec.version
         for node, name in ((Node.ENCODER, "HeartbeatEncoder"), (Node.AMPLIFIER, "HeartbeatAmplifier")):

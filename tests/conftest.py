@@ -134,7 +134,8 @@ def wait_for_tcp(port: int, proc: Proc, timeout: float) -> None:
             if s.connect_ex((LOCALHOST, port)) == 0:
                 return
         time.sleep(0.05)
-    raise AssertionError(f"{proc.name} did not listen on {LOCALHOST}:{port} within {timeout} s\n{proc.output()}")
+    raise AssertionError(f"{proc.name} did not listen on {LOCALHOST}:{port} within {timeout} s\n"
+                         f"{proc.output()}")
 
 
 @pytest.fixture
@@ -299,7 +300,8 @@ class CrossProcess:
         return sim
 
     def start_driver(self, bus: str, *args: str) -> Proc:
-        return self.processes.start("driver", sea_hil_command("run", "--bus", bus, "--no-log", "--quiet", *args))
+        args = ("run", "--bus", bus, "--no-log", "--quiet", *args)
+        return self.processes.start("driver", sea_hil_command(*args))
 
     def wait_running(self, observer: Observer, driver: Proc, enabled_commands: int = 40,
                      timeout: float = 30.0) -> int:

@@ -53,7 +53,8 @@ class LoggedRun:
             f.seek(0)
             self.metadata = {m.name: dict(m.metadata) for m in make_reader(f).iter_metadata()}
             f.seek(0)
-            self.attachments = {a.name: (a.media_type, bytes(a.data)) for a in make_reader(f).iter_attachments()}
+            self.attachments = {a.name: (a.media_type, bytes(a.data))
+                                for a in make_reader(f).iter_attachments()}
 
 
 @pytest.fixture(scope="module")
@@ -121,7 +122,8 @@ def test_per_cycle_topics_have_one_message_per_control_cycle(run: LoggedRun):
     assert cycles == round(DURATION / run.config.rig.period)
     for topic in PER_CYCLE_TOPICS:
         assert len(run.topics[topic]) == cycles, topic
-    assert [r["cycle"] for r in run.topics["/loop/timing"]] == sorted({r["cycle"] for r in run.topics["/loop/timing"]})
+    timing_cycles = [r["cycle"] for r in run.topics["/loop/timing"]]
+    assert timing_cycles == sorted(set(timing_cycles)), "one record per cycle, in order, no repeats"
 
 
 def test_decoded_topics_equal_an_independent_cantools_decode_of_the_raw_bytes(run: LoggedRun):

@@ -104,8 +104,8 @@ def test_control_thread_stall_is_caught_by_the_stall_watchdog_within_stall_timeo
     log = Log(result.log_path)
     events = [m for m in log.messages("/log") if "stall watchdog" in m["message"]]
     assert events and events[0]["level"] == 4, "an ERROR 'stall watchdog' event is logged"
-    disables = [m for m in log.messages("/can/decoded/AmpCommand")
-                if m["direction"] == "tx" and m["Enable"] in ("DISABLE", 0) and m[LOG_TIME] > stall["start_ns"]]
+    disables = [m for m in log.messages("/can/decoded/AmpCommand") if m["direction"] == "tx"
+                and m["Enable"] in ("DISABLE", 0) and m[LOG_TIME] > stall["start_ns"]]
     assert disables, "a disabling AmpCommand is logged after the stall began"
     first = disables[0]
     assert first[LOG_TIME] < stall["end_ns"], "the disable went out while the control thread was stalled"
