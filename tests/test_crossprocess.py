@@ -76,7 +76,7 @@ def test_clean_cross_process_run_ends_normally(remote_server, observers, crosspr
     except subprocess.TimeoutExpired:
         pytest.fail(f"sea-hil run --duration 2 did not finish within 60 s\n{driver.output()}")
     out = driver.output()
-    assert rc == 0, out
+    assert rc == 0, f"exit code {rc}\n{out}"
     assert "END_OF_RUN" in out and "cycles           400" in out, out
     # The driver's last word to the amplifier is a disable, and the amplifier never faulted.
     frames = observer.snapshot()

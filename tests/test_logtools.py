@@ -10,6 +10,7 @@ from pathlib import Path
 import can
 import numpy as np
 import pytest
+from synthetic_log import write_synthetic_log
 
 from sea_hil.cli import main
 from sea_hil.logtools import read_arrays, read_topic
@@ -17,7 +18,6 @@ from sea_hil.logtools.export import load_frames
 from sea_hil.logtools.inspect import analyse
 from sea_hil.logtools.plot import plot_log
 from sea_hil.logtools.replay import replay_frames
-from sea_hil.logtools.synthetic import write_synthetic_log
 
 
 @pytest.fixture(scope="module")

@@ -16,12 +16,12 @@ import cantools
 import jsonschema
 import pytest
 from mcap.reader import make_reader
+from synthetic_log import write_synthetic_log
 
 from sea_hil import __version__, protocol
 from sea_hil.logtools import Log
 from sea_hil.logtools.inspect import analyse
 from sea_hil.logtools.recover import recover
-from sea_hil.logtools.synthetic import write_synthetic_log
 from sea_hil.mcap_log import STATS_METADATA, McapLogger, to_jsonable
 
 CYCLES = 300

@@ -1,7 +1,8 @@
 """A synthetic sea-hil log: real protocol frames (``protocol.Codec``) + per-cycle records.
 
-For tests of the logger and the log tools, independent of the driver.  The motion is a damped
-oscillation of the load after a release; the numbers are plausible, not a simulation.
+For tests of the logger and the log tools, independent of the driver and the virtual rig. The
+motion is a damped oscillation of the load after a release; the numbers are plausible, not a
+simulation. The records are the driver's own types (ControlOutput, CycleTiming).
 """
 
 from __future__ import annotations
@@ -12,55 +13,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from sea_hil import protocol
+from sea_hil.controller import ControlOutput
+from sea_hil.driver import CycleTiming
 from sea_hil.mcap_log import McapLogger
 
 PERIOD_NS = 5_000_000  # 200 Hz
 T0_NS = 1_700_000_000_000_000_000
-
-
-@dataclass(frozen=True, slots=True)
-class FakeControlOutput:
-    """The fields of the driver's ``ControlOutput`` (one record for three topics)."""
-
-    t: float
-    q: float
-    q_dot: float
-    theta: float
-    theta_dot: float
-    tau: float
-    tau_ref: float
-    tau_m: float
-    current: float
-    q_ref: float
-    K: float
-    D: float
-    K_nominal: float
-    D_bar: float
-    energy_limited: bool
-    power_limited: bool
-    mode: str
-    E_p: float
-    V: float
-    P_act: float
-    P_con: float
-    E_act: float
-    E_con: float
-    behaviour: str
-    active: bool
-    saturated: bool
-    bridged: bool
-
-
-@dataclass(frozen=True, slots=True)
-class FakeTiming:
-    cycle: int
-    scheduled: float
-    lateness: float
-    feedback_arrival: float
-    compute: float
-    send: float
-    overrun: bool
-    missed_feedback: bool
 
 
 @dataclass
@@ -144,7 +102,7 @@ def write_synthetic_log(path: Path | str, cycles: int = 400, *, drop_rx_cycles: 
         p_act = tau * q_dot
         e_act += p_act * PERIOD_NS / 1e9
         e_con += 1.1 * p_act * PERIOD_NS / 1e9
-        out = FakeControlOutput(
+        out = ControlOutput(
             t=t, q=q, q_dot=q_dot, theta=theta, theta_dot=0.8 * q_dot, tau=tau, tau_ref=tau * 1.02,
             tau_m=0.1 * current, current=current, q_ref=0.0, K=K, D=0.02, K_nominal=0.2755, D_bar=0.02,
             energy_limited=K < 0.2755, power_limited=False, mode="on" if modulation else "off",
@@ -152,7 +110,7 @@ def write_synthetic_log(path: Path | str, cycles: int = 400, *, drop_rx_cycles: 
             E_act=e_act, E_con=e_con, behaviour="passive", active=False, saturated=False, bridged=False)
         for topic in ("/sea/state", "/safety/impedance", "/safety/energy"):
             lg.log(topic, t_ns + 900_000, out)
-        lg.log("/loop/timing", t_ns + 1_000_000, FakeTiming(
+        lg.log("/loop/timing", t_ns + 1_000_000, CycleTiming(
             k, t, 1e-5, 2.5e-4 if k not in drop_rx_cycles else float("nan"), 3e-4, 1e-3,
             False, k in drop_rx_cycles))
         lg.log("/sim/truth", t_ns, {"t": t, "q": q, "q_dot": q_dot, "theta": theta, "theta_dot": 0.8 * q_dot,
