@@ -219,6 +219,7 @@ class Driver:
         self.last_ack: Ack | None = None
         self._emergency = ""
         self._bus_error = ""
+        self._bus_passive = False
         self._rejected_baseline = 0
         self.rejected_frames: dict[str, int] = {}
         self._next_heartbeat = 0.0
@@ -227,6 +228,7 @@ class Driver:
         self._cycle = 0
         self.stall: StallWatchdog | None = None
         self.last_output: ControlOutput | None = None
+        self.realtime_report: list[str] = []  # what the real-time settings did (real time only)
         self._command_latency = 0.0  # s after its sample at which the last command was sent
         self._set_filters()
 
@@ -470,7 +472,7 @@ class Driver:
         lateness = array("d")
         compute = array("d")
         if not self.lockstep:
-            summary.realtime_report = self.realtime.apply()
+            summary.realtime_report = self.realtime_report = self.realtime.apply()
             for line in summary.realtime_report:
                 self._event("INFO", f"real-time: {line}")
             self.stall = StallWatchdog(cfg.supervisor.stall_timeout_periods * period,
@@ -485,6 +487,7 @@ class Driver:
         t_start = self.clock.now() + period
         k = 0
         last_sup_log = -1.0
+        last_bus_check = -1.0
         overrun = False
         try:
             while True:
@@ -553,6 +556,9 @@ class Driver:
                     if decision.changed or woke - last_sup_log >= 1.0:
                         self._log_supervisor(decision.changed)
                         last_sup_log = woke
+                if woke - last_bus_check >= 1.0:
+                    self._check_bus_state()
+                    last_bus_check = woke
                 if decision.changed:
                     level = "INFO" if self.supervisor.reason in NORMAL_REASONS else "WARNING"
                     self._event(level, f"supervisor -> {decision.state.value}: "
@@ -578,6 +584,18 @@ class Driver:
         summary.peaks = peaks
         summary.transitions = [(t, s.value, r.name, txt) for t, s, r, txt in self.supervisor.transitions]
         return summary
+
+    def _check_bus_state(self) -> None:
+        """Error-passive is logged; bus-off (ERROR) is a bus error (where the interface reports it)."""
+        try:
+            state = self.bus.state
+        except (NotImplementedError, can.CanError):
+            return
+        if state is can.BusState.ERROR:
+            self._bus_error = "CAN controller reports bus-off / error state"
+        elif state is can.BusState.PASSIVE and not self._bus_passive:
+            self._bus_passive = True
+            self._event("WARNING", "CAN controller is error-passive (many bus errors)")
 
     def _observe_after_stop(self, t_next: float) -> None:
         """Keep the cycle going with torque off for ``post_stop_observation`` s (frames logged)."""
