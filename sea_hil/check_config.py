@@ -17,7 +17,8 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     config = config_from_args(args)  # ConfigError -> exit 2 in cli.main
     report = analyse(config)
-    print(f"control rate {report.rate:g} Hz, stability_margin {report.margin:g} "
+    print(f"control rate {report.rate:g} Hz, stability_decay_rate "
+          f"{config.controller.stability_decay_rate:g} 1/s: margin {report.margin:.4f} "
           f"(spectral radius must be < {1.0 - report.margin:.4f})")
     print(f"delays: estimator {report.estimator_delay * 1e3:.2f} ms, "
           f"transport {report.transport_delay * 1e3:.2f} ms "

@@ -8,9 +8,10 @@ from __future__ import annotations
 
 import gc
 import os
+import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 
 class RealTimeClock:
@@ -65,16 +66,40 @@ class LockstepClock:
         return round(self._t * 1e9)
 
 
-@dataclass(frozen=True)
+@dataclass
 class RealtimeSettings:
-    """Optional real-time settings for the control thread, applied when permitted."""
+    """Optional real-time settings, applied when permitted, each reported in one line.
+
+    Process-wide ones (:meth:`prepare`) run before bring-up -- a full garbage collection takes
+    tens of ms, longer than the amplifier's command timeout, so it must not fall between bring-up
+    and the first cycle; per-thread ones (:meth:`apply_to_thread`) run on the control thread.
+    """
 
     fifo_priority: int | None = None  # SCHED_FIFO priority 1..99
     cpu: int | None = None  # pin the control thread to this CPU
-    freeze_gc: bool = True  # gc.freeze() + gc.disable() for the run
+    freeze_gc: bool = True  # gc.collect() + gc.freeze() + gc.disable() for the run
+    switch_interval: float | None = 5e-4  # s, GIL hand-over interval while running (None: leave)
+    _saved_interval: float | None = field(default=None, init=False, repr=False)
 
-    def apply(self) -> list[str]:
-        """Apply to the calling thread; return one line per setting, saying what happened."""
+    def prepare(self) -> list[str]:
+        """Process-wide settings: garbage collector and the interpreter's thread switch interval."""
+        report = []
+        if self.freeze_gc:
+            gc.collect()
+            gc.freeze()
+            gc.disable()
+            report.append("garbage collector: collected, frozen and disabled for the run")
+        else:
+            report.append("garbage collector: enabled")
+        if self.switch_interval is not None:
+            self._saved_interval = sys.getswitchinterval()
+            sys.setswitchinterval(self.switch_interval)
+            report.append(f"thread switch interval: {self.switch_interval * 1e3:g} ms "
+                          "(other threads hand back the GIL sooner)")
+        return report
+
+    def apply_to_thread(self) -> list[str]:
+        """Settings of the calling (control) thread: SCHED_FIFO and CPU affinity."""
         report = []
         if self.fifo_priority is not None:
             try:
@@ -92,17 +117,13 @@ class RealtimeSettings:
                 report.append(f"CPU affinity {self.cpu}: not permitted ({exc})")
         else:
             report.append("CPU affinity: off (use --cpu)")
-        if self.freeze_gc:
-            gc.collect()
-            gc.freeze()
-            gc.disable()
-            report.append("garbage collector: frozen and disabled for the run")
-        else:
-            report.append("garbage collector: enabled")
         return report
 
     def restore(self) -> None:
-        """Undo what can be undone (the garbage collector)."""
+        """Undo the process-wide settings."""
         if self.freeze_gc:
             gc.enable()
             gc.unfreeze()
+        if self._saved_interval is not None:
+            sys.setswitchinterval(self._saved_interval)
+            self._saved_interval = None

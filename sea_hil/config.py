@@ -347,7 +347,9 @@ class ControllerConfig:
     torque_loop: TorqueLoopConfig = param()
     estimator: EstimatorConfig = param()
     monitor: MonitorConfig = param()
-    stability_margin: float = param(unit="-", ge=0.0, lt=1.0, doc="require spectral radius < 1 - margin")
+    stability_decay_rate: float = param(
+        unit="1/s", ge=0.0, le=1000.0,
+        doc="every closed-loop mode must decay at least this fast: spectral radius < exp(-rate h)")
 
 
 # --------------------------------------------------------------------- supervisor.yaml

@@ -18,7 +18,6 @@ formats log strings; frames and records go to :class:`McapLogger`'s queue.
 from __future__ import annotations
 
 import contextlib
-import gc
 import threading
 import time
 from array import array
@@ -371,8 +370,13 @@ class Driver:
         self._event("INFO", f"heartbeats OK: encoder {self.node_versions[Node.ENCODER]}, "
                             f"amplifier {self.node_versions[Node.AMPLIFIER]}")
 
-        # The amplifier accepts Configure only when DISABLED: make sure it is.
+        # The amplifier accepts Configure only when DISABLED: make sure it is. A fault latched before
+        # this run (e.g. COMMAND_TIMEOUT / HOST_HEARTBEAT_LOST after a previous host process died)
+        # keeps it in FAULT, where Configure is refused with WRONG_STATE: reset such faults first.
         self.send(AmpCommand(current=0.0, enable=False))
+        status = self._sync_until_fresh(timeout)
+        if status.faults:
+            self._reset_latched_faults(status, timeout)
         amp = cfg.rig.amplifier
         configure = Configure(command_timeout=amp.command_timeout, current_limit=amp.current_limit,
                               host_heartbeat_timeout=amp.host_heartbeat_timeout)
@@ -383,9 +387,14 @@ class Driver:
             if msg is not None:
                 sent.append(msg)
 
+        # An Ack BAD_E2E is not an answer to wait for: the amplifier rejected that frame's alive
+        # counter (after a host restart its counter monitor still holds the previous host's last
+        # counter, so Configure with counter 0 can be "repeated"); the resend every heartbeat period
+        # carries the next counter, which it accepts (PROTOCOL.md sections 3 and 7).
         ack = self._wait_for(
             "Configure", Node.AMPLIFIER, "Ack",
-            lambda r: isinstance(r.payload, Ack) and r.payload.acked is AckedMessage.CONFIGURE,
+            lambda r: isinstance(r.payload, Ack) and r.payload.acked is AckedMessage.CONFIGURE
+            and r.payload.result is not AckResult.BAD_E2E,
             timeout, resend=send_configure)
         assert isinstance(ack.payload, Ack)
         if ack.payload.result is not AckResult.ACCEPTED:
@@ -395,26 +404,15 @@ class Driver:
 
         status = self._sync_until_fresh(timeout)
         if status.faults:
-            self._event("WARNING", f"amplifier has latched faults {status.faults!r} from before this run; "
-                                   "sending FaultReset as part of bring-up")
-            reset = self._wait_for(
-                "FaultReset", Node.AMPLIFIER, "Ack",
-                lambda r: isinstance(r.payload, Ack) and r.payload.acked is AckedMessage.FAULT_RESET,
-                timeout, resend=lambda: self.send(FaultReset()))
-            assert isinstance(reset.payload, Ack)
-            if reset.payload.result is not AckResult.ACCEPTED:
-                raise BringupError(f"AMPLIFIER refused FaultReset: {reset.payload.result.name}")
-            status = self._sync_until_fresh(timeout)
+            status = self._reset_latched_faults(status, timeout)
         self._rejected_baseline = status.rejected_commands
         self._event("INFO", "encoders answer Sync")
 
-        if not self.lockstep and self.realtime.freeze_gc:
-            # Collect and freeze the heap now, while the amplifier is still disabled: run()'s
-            # RealtimeSettings.apply() then only has the few objects made since to collect, instead
-            # of a full collection (~15-30 ms) between enabling and the first cycle -- longer than
-            # the amplifier's command timeout (20 ms), which then faults before cycle 1.
-            gc.collect()
-            gc.freeze()
+        if not self.lockstep:
+            # Process-wide settings now, while the amplifier is still disabled: a full garbage
+            # collection (~15-30 ms) between enabling and the first cycle is longer than the
+            # amplifier's command timeout (20 ms), which would then fault before cycle 1.
+            self.realtime_report = self.realtime.prepare()
         # Enable: zero current with Enable=1, until AmpStatus says ENABLED.
         deadline = self.clock.now() + timeout
         while True:
@@ -428,6 +426,37 @@ class Driver:
         self._host_state = NodeState.OPERATIONAL
         self._event("INFO", self.supervisor.bringup_complete(self.clock.now()).text)
         self._log_supervisor(True)
+
+    def _reset_latched_faults(self, status: AmpStatus, timeout: float) -> AmpStatus:
+        """FaultReset until ACCEPTED (or the bring-up timeout); return a fresh status afterwards.
+
+        Each attempt is preceded by a disabling AmpCommand, so a latched COMMAND_TIMEOUT's cause is
+        gone ("a valid AmpCommand within CommandTimeout", PROTOCOL.md section 7). BAD_E2E (alive
+        counter of a previous host) and CAUSE_ACTIVE (e.g. the first HeartbeatHost of this run was
+        rejected for its counter) are retried with the next counters until the timeout.
+        """
+        self._event("WARNING", f"amplifier has latched faults {status.faults!r} from before this run; "
+                               "sending FaultReset as part of bring-up")
+        results: list[AckResult] = []
+
+        def resend() -> None:
+            self.send(AmpCommand(current=0.0, enable=False, sync_echo=self._cycle))
+            self.send(FaultReset())
+
+        def accepted(r: Received) -> bool:
+            if isinstance(r.payload, Ack) and r.payload.acked is AckedMessage.FAULT_RESET:
+                results.append(r.payload.result)
+                return r.payload.result is AckResult.ACCEPTED
+            return False
+
+        try:
+            self._wait_for("FaultReset", Node.AMPLIFIER, "Ack", accepted, timeout, resend=resend)
+        except BringupError:
+            if results:
+                raise BringupError(f"AMPLIFIER refused FaultReset: {results[-1].name} "
+                                   f"(faults {status.faults!r})") from None
+            raise
+        return self._sync_until_fresh(timeout)
 
     def _sync_until_fresh(self, timeout: float) -> AmpStatus:
         """Send Sync until both EncoderFeedback and AmpStatus of that Sync arrive; return the status."""
@@ -472,7 +501,8 @@ class Driver:
         lateness = array("d")
         compute = array("d")
         if not self.lockstep:
-            summary.realtime_report = self.realtime_report = self.realtime.apply()
+            self.realtime_report = self.realtime_report + self.realtime.apply_to_thread()
+            summary.realtime_report = self.realtime_report
             for line in summary.realtime_report:
                 self._event("INFO", f"real-time: {line}")
             self.stall = StallWatchdog(cfg.supervisor.stall_timeout_periods * period,

@@ -64,7 +64,7 @@ def overrides_from_args(args: argparse.Namespace) -> list[str]:
 
 def status_line(driver: Driver) -> None:
     """The live one-line status (called from the status thread, never the control thread)."""
-    if driver.realtime_report and not getattr(driver, "_reported", False):
+    if driver.last_output is not None and driver.realtime_report and not getattr(driver, "_reported", False):
         driver._reported = True  # type: ignore[attr-defined]
         sys.stderr.write("\r" + "".join(f"  real-time: {line}\n" for line in driver.realtime_report))
     out = driver.last_output

@@ -25,7 +25,9 @@ enforced: the modulation really commands its extremes (briefly, just after a rel
 gains must be stable with margin there too.  A frozen-(K, D) test is necessary, not sufficient,
 for the time-varying loop; the closed-loop tests cover the transitions.
 
-Criterion: every mode must have ``|lambda| < 1 - controller.stability_margin``, except the two
+Criterion: every mode must have ``|lambda| < 1 - margin`` with ``margin = 1 - exp(-sigma h)`` for
+``sigma = controller.stability_decay_rate`` (a rate-independent minimum decay rate, 1/s: the same
+continuous-time pole is closer to |lambda| = 1 at a higher rate), except the two
 *rendered-impedance* modes (the pair of eigenvalues nearest to ``exp(s h)`` for the roots s of
 ``M s^2 + D s + K``): they are the behaviour asked for -- slow by design when K is small, a free
 load (``|lambda| = 1``) when K = 0 -- and may be as slow as that ideal impedance plus a quarter of
@@ -275,6 +277,11 @@ def operating_points(config: Config) -> list[tuple[str, float, float]]:
     return points
 
 
+def stability_margin(config: Config) -> float:
+    """``1 - exp(-sigma h)``: how far inside the unit circle every mode must be at this rate."""
+    return 1.0 - math.exp(-config.controller.stability_decay_rate * config.rig.period)
+
+
 def rendered_mode_limit(config: Config, K: float, D: float) -> float:
     """Largest |lambda| allowed for a rendered-impedance mode at (K, D).
 
@@ -282,7 +289,7 @@ def rendered_mode_limit(config: Config, K: float, D: float) -> float:
     quarter of the margin, but never below ``1 - margin`` and never above 1 (+ round-off).
     """
     h = config.rig.period
-    margin = config.controller.stability_margin
+    margin = stability_margin(config)
     slowest = max(abs(cmath.exp(complex(r) * h)) for r in np.roots([config.rig.plant.load_inertia, D, K]))
     return min(max(1.0 - margin, slowest + 0.25 * margin), 1.0 + RENDERED_TOLERANCE)
 
@@ -290,7 +297,7 @@ def rendered_mode_limit(config: Config, K: float, D: float) -> float:
 def analyse(config: Config) -> StabilityReport:
     """Closed-loop modes at every operating point of :func:`operating_points`."""
     ctrl, rig = config.controller, config.rig
-    limit = 1.0 - ctrl.stability_margin
+    limit = 1.0 - stability_margin(config)
     result = []
     for name, K, D in operating_points(config):
         modes = _modes(config, K, D)
@@ -303,7 +310,7 @@ def analyse(config: Config) -> StabilityReport:
                 break
         result.append(OperatingPoint(name, K, D, modes, limit, offending))
     return StabilityReport(
-        rate=rig.control_rate, margin=ctrl.stability_margin,
+        rate=rig.control_rate, margin=stability_margin(config),
         estimator_delay=velocity_delay(ctrl.estimator.velocity_cutoff, rig.period),
         transport_delay=rig.period, current_lag=rig.amplifier.current_time_constant,
         points=tuple(result))
@@ -328,7 +335,7 @@ def check_stability(config: Config) -> StabilityReport:
         if p.offending is not None:
             m = p.offending
             bound = ("> 1 (rendered mode unstable)" if m.rendered
-                     else f">= {p.limit:.4f} (1 - stability_margin)")
+                     else f">= {p.limit:.4f} (exp(-stability_decay_rate h))")
             values = (f"kp={ctrl.torque_loop.kp}, kd={ctrl.torque_loop.kd}, "
                       f"velocity_cutoff={ctrl.estimator.velocity_cutoff} Hz, "
                       f"higher_derivatives={ctrl.torque_loop.higher_derivatives}, "

@@ -101,7 +101,8 @@ class Processes:
         out, err = self.workdir / f"{name}.stdout", self.workdir / f"{name}.stderr"
         with open(out, "wb") as fo, open(err, "wb") as fe:
             popen = subprocess.Popen(args, stdout=fo, stderr=fe, stdin=subprocess.DEVNULL,
-                                     start_new_session=True, env={**os.environ, **(env or {})})
+                                     start_new_session=True,
+                                     env={**os.environ, "PYTHONFAULTHANDLER": "1", **(env or {})})
         proc = Proc(name, popen, out, err)
         self.procs.append(proc)
         return proc

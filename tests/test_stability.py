@@ -1,5 +1,7 @@
 """The discrete-time check accepts the defaults and rejects a known-unstable gain set."""
 
+import math
+
 import pytest
 
 from sea_hil.config import ConfigError, load_config
@@ -12,7 +14,7 @@ def test_defaults_accepted_with_margin():
     report = check_stability(cfg)
     assert report.ok
     nominal = report.points[0]
-    assert nominal.radius < 1 - cfg.controller.stability_margin
+    assert nominal.radius < math.exp(-cfg.controller.stability_decay_rate * cfg.rig.period)
 
 
 def test_naive_gains_rejected_with_radius_and_mode():
