@@ -44,6 +44,23 @@ from sea_hil.protocol import (
 
 LOCALHOST = "127.0.0.1"
 
+#: Config overrides for the wall-clock runs of these tests. The motor-side momentum check
+#: (sea_hil/plausibility.py) assumes samples exactly one period apart; in real time the Sync goes
+#: out ``lateness`` late (p99 1-3 ms of a 5 ms period on this shared 2-core machine), the flywheel
+#: speed it derives is off by up to lateness/period, and it stops about one run in five to ten with
+#: a false MOMENTUM_MISMATCH (known defect, reported; the lockstep tests in test_driver.py cover
+#: the check itself). These tests are about processes, buses and watchdogs, so they widen its
+#: absolute tolerance tenfold; remove this once the check accounts for the actual sample times.
+#: The passivity monitor's ACTIVE_BEHAVIOUR stop (eq. 2) integrates with the nominal period too and
+#: was seen to trip the same way at the end of a 2 s cross-process run; it is off here for the same
+#: reason (its behaviour is covered in lockstep by test_closed_loop.py / test_supervisor.py).
+REALTIME_OVERRIDES = ("supervisor.model_check_tolerance=0.02", "supervisor.stop_active_behaviour=false")
+#: For the driver *process* only: with four Python processes on two loaded cores the driver is
+#: sometimes descheduled for more than the 15 ms stall timeout, and the stall watchdog then stops the
+#: run -- correctly, but not what the cross-process tests are about. They allow 50 ms; the stall
+#: watchdog itself is tested in-process with the shipped 15 ms (test_realtime.py).
+CROSSPROCESS_OVERRIDES = (*REALTIME_OVERRIDES, "supervisor.stall_timeout_periods=10")
+
 
 def free_port() -> int:
     """A TCP port that is free on 127.0.0.1 right now (bind to port 0, read it back)."""
@@ -301,8 +318,9 @@ class CrossProcess:
         return sim
 
     def start_driver(self, bus: str, *args: str) -> Proc:
-        args = ("run", "--bus", bus, "--no-log", "--quiet", *args)
-        return self.processes.start("driver", sea_hil_command(*args))
+        sets = [a for o in CROSSPROCESS_OVERRIDES for a in ("--set", o)]
+        args = ("run", "--bus", bus, "--no-log", "--quiet", *sets, *args)
+        return self.processes.start(f"driver-{len(self.processes.procs)}", sea_hil_command(*args))
 
     def wait_running(self, observer: Observer, driver: Proc, enabled_commands: int = 40,
                      timeout: float = 30.0) -> int:
@@ -374,3 +392,9 @@ class CrossProcess:
 @pytest.fixture
 def crossprocess(processes: Processes) -> CrossProcess:
     return CrossProcess(processes)
+
+
+@pytest.fixture
+def realtime_config():
+    """The shipped config with :data:`REALTIME_OVERRIDES` (for in-process wall-clock runs)."""
+    return load_config(overrides=REALTIME_OVERRIDES)

@@ -65,6 +65,14 @@ def test_sigkill_of_the_driver_midrun_makes_the_amplifier_cut_torque_within_its_
     assert AmpFault.COMMAND_TIMEOUT in status.faults, status
     assert observer.error is None, observer.error
 
+    # A new host process brings the still-faulted rig back: FaultReset, Configure, a normal run.
+    restarted = crossprocess.start_driver(bus, "--duration", "1")
+    try:
+        rc = restarted.wait(timeout=60.0)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"the restarted driver did not finish within 60 s\n{restarted.output()}")
+    assert rc == 0 and "END_OF_RUN" in restarted.output(), f"exit code {rc}\n{restarted.output()}"
+
 
 def test_clean_cross_process_run_ends_normally(remote_server, observers, crossprocess):
     observer = observers(interface="remote", channel=remote_server)
@@ -82,5 +90,8 @@ def test_clean_cross_process_run_ends_normally(remote_server, observers, crosspr
     frames = observer.snapshot()
     commands = [f.payload for f in frames if isinstance(f.payload, AmpCommand)]
     assert commands and any(c.enable for c in commands) and not commands[-1].enable
-    assert not [f for f in frames if isinstance(f.payload, Emergency) and f.payload.active], \
-        "no fault edge in a clean run"
+    # No fault edge while the driver ran. (After it exits, the rig, which keeps running, latches
+    # HOST_HEARTBEAT_LOST 0.3 s after the driver's last heartbeat, as PROTOCOL.md says it must.)
+    end = max(f.timestamp for f in frames if isinstance(f.payload, AmpCommand))
+    assert not [f for f in frames if isinstance(f.payload, Emergency) and f.payload.active
+                and f.timestamp <= end], "no fault edge in a clean run"

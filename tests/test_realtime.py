@@ -16,7 +16,6 @@ import can
 import can.interfaces.virtual
 import pytest
 
-from sea_hil.config import load_config
 from sea_hil.controller import SafetyController
 from sea_hil.logtools.reader import LOG_TIME, Log
 from sea_hil.protocol import AmpCommand, Codec, Received
@@ -38,8 +37,8 @@ def _percentiles_us(stats: dict[str, float]) -> str:
     return "  ".join(f"{k} {v * 1e6:.0f} us" for k, v in stats.items())
 
 
-def test_realtime_smoke_completes_and_records_timing(tmp_path: Path, record_property):
-    config = load_config()
+def test_realtime_smoke_completes_and_records_timing(tmp_path: Path, record_property, realtime_config):
+    config = realtime_config  # see conftest.REALTIME_OVERRIDES
     result = run_session(config, load_scenario("paper-pull-release"),
                          RunOptions(duration=DURATION, lockstep=False, log_path=tmp_path / "rt.mcap"))
     s = result.summary
@@ -61,8 +60,8 @@ def test_realtime_smoke_completes_and_records_timing(tmp_path: Path, record_prop
 
 
 def test_control_thread_stall_is_caught_by_the_stall_watchdog_within_stall_timeout(
-        tmp_path: Path, monkeypatch, record_property):
-    config = load_config()
+        tmp_path: Path, monkeypatch, record_property, realtime_config):
+    config = realtime_config  # see conftest.REALTIME_OVERRIDES
     stall_timeout = config.supervisor.stall_timeout_periods * config.rig.period
     stall: dict[str, int] = {}
     original_step = SafetyController.step
