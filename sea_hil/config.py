@@ -334,6 +334,9 @@ class MonitorConfig:
 
     window: float = param(unit="s", gt=0.0, le=60.0, doc="sliding window of the classifier")
     tolerance: float = param(unit="J", ge=0.0, le=10.0, doc="energy below which the balance counts as equal")
+    timing_uncertainty: float = param(
+        unit="s", ge=0.0, le=0.1,
+        doc="how uncertain the moment a new command takes effect is (bus and host latency)")
     relative_tolerance: float = param(unit="-", ge=0.0, le=1.0,
                                       doc="added tolerance per J exchanged through the ports in the window")
 

@@ -28,7 +28,7 @@ from sea_hil.torque_control import TorqueController
 class Sample:
     """One cycle's feedback."""
 
-    t: float  # s, simulated or host time of this cycle
+    t: float  # s, when the sample was taken (simulated time, or the feedback's arrival in real time)
     motor_counts: int  # unwrapped (continuous) motor encoder counts
     load_counts: int  # unwrapped load encoder counts
     valid: bool = True  # False: feedback missing/stale/corrupt -> bridged (extrapolated)
@@ -98,6 +98,7 @@ class SafetyController:
         modulated = ctrl.safety.modulation is SafetyMode.ON
         self._energy_max = ctrl.safety.energy_max if modulated else math.nan
         self._power_max = ctrl.safety.power_max if modulated else math.nan
+        self._last_valid_t: float | None = None  # s, time of the last valid sample
         self._tau_m_applied = 0.0  # command of the previous cycle (Nm)
         self._tau_m_before = 0.0  # command of the cycle before that (Nm)
 
@@ -119,11 +120,17 @@ class SafetyController:
         self.estimator.reset()
         self.monitor.reset()
         self._tau_m_applied = self._tau_m_before = 0.0
+        self._last_valid_t = None
 
     def step(self, sample: Sample, *, stop: bool = False) -> ControlOutput:
         """One cycle; ``stop=True`` is the category-1 stop: K = 0, D = category1_damping."""
         est = self.estimator
-        est.update_counts(sample.motor_counts, sample.load_counts, sample.valid)
+        dt = None  # time since the previous valid sample: one period in lockstep, jitters in real time
+        if sample.valid:
+            if self._last_valid_t is not None and sample.t > self._last_valid_t:
+                dt = sample.t - self._last_valid_t
+            self._last_valid_t = sample.t
+        est.update_counts(sample.motor_counts, sample.load_counts, sample.valid, dt)
         q, theta, q_dot, theta_dot = est.q, est.theta, est.q_dot, est.theta_dot
         tau, tau_dot = est.tau, est.tau_dot
         ref = REGULATION if stop else sample.reference
@@ -142,7 +149,8 @@ class SafetyController:
 
         applied = self._tau_m_applied + self._old_share(sample.latency) * (
             self._tau_m_before - self._tau_m_applied)
-        behaviour = self.monitor.update(theta, q, tau, applied, sample.valid)
+        behaviour = self.monitor.update(theta, q, tau, applied, sample.valid, dt,
+                                        self._tau_m_applied - self._tau_m_before)
         self._tau_m_before, self._tau_m_applied = self._tau_m_applied, tau_m
         mon = self.monitor
         return ControlOutput(

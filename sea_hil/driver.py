@@ -554,7 +554,9 @@ class Driver:
                     else:
                         st = r.payload
                 t_compute = time.perf_counter()
-                output, obs = self._step(scheduled - t_start, fb, st, decision, overrun)
+                # The sample instant: when its feedback arrived (in lockstep: the scheduled time).
+                t_sample = scheduled - t_start + (arrival if fb is not None else 0.0)
+                output, obs = self._step(t_sample, fb, st, decision, overrun)
                 decision = self.supervisor.step(obs)
                 self._command(decision, output)
                 compute_s = time.perf_counter() - t_compute

@@ -4,10 +4,11 @@ Positions come straight from the unwrapped counts (``protocol.EncoderScale``: be
 resolution).  The spring torque is the paper's torque "sensor", ``tau = k (theta - q)``.
 
 Velocities: a backward difference followed by a discrete first-order low-pass with cut-off
-``estimator.velocity_cutoff`` (f_c, Hz), at the control period ``h``::
+``estimator.velocity_cutoff`` (f_c, Hz), over the time ``dt`` between the two samples (the
+control period ``h`` in lockstep; the measured interval in real time, where samples jitter)::
 
-    v_raw[n] = (x[n] - x[n-1]) / h
-    v[n]     = v[n-1] + a (v_raw[n] - v[n-1]),      a = 1 - exp(-2 pi f_c h)
+    v_raw[n] = (x[n] - x[n-1]) / dt
+    v[n]     = v[n-1] + a (v_raw[n] - v[n-1]),      a = 1 - exp(-2 pi f_c dt)
 
 Delay at low frequency (group delay): ``h/2`` from the backward difference plus
 ``h (1 - a) / a`` from the low-pass (:func:`velocity_delay`); at 200 Hz and the default cut-off
@@ -50,6 +51,7 @@ class StateEstimator:
         "_higher",
         "_k",
         "_scale",
+        "_w",
         "q",
         "q_dddot",
         "q_ddot",
@@ -65,6 +67,7 @@ class StateEstimator:
         self._h = rig.period
         self._k = rig.plant.spring_stiffness
         self._a = smoothing_factor(estimator.velocity_cutoff, self._h)
+        self._w = 2.0 * math.pi * estimator.velocity_cutoff  # rad/s
         self._higher = higher_derivatives
         self.reset()
 
@@ -75,12 +78,16 @@ class StateEstimator:
         self.q_dot = self.theta_dot = self.tau_dot = 0.0
         self.q_ddot = self.q_dddot = 0.0
 
-    def update_counts(self, motor_counts: int, load_counts: int, valid: bool = True) -> None:
+    def update_counts(self, motor_counts: int, load_counts: int, valid: bool = True,
+                      dt: float | None = None) -> None:
         """One control period from unwrapped counts (ignored when ``valid`` is False)."""
-        self.update(self._scale.theta(motor_counts), self._scale.q(load_counts), valid)
+        self.update(self._scale.theta(motor_counts), self._scale.q(load_counts), valid, dt)
 
-    def update(self, theta: float, q: float, valid: bool = True) -> None:
-        """One control period from positions in rad; ``valid=False`` bridges (extrapolates)."""
+    def update(self, theta: float, q: float, valid: bool = True, dt: float | None = None) -> None:
+        """One control period from positions in rad; ``valid=False`` bridges (extrapolates).
+
+        ``dt`` (s) is the time since the previous valid sample (default: one period).
+        """
         h = self._h
         if not valid:
             if not self._first:
@@ -93,7 +100,11 @@ class StateEstimator:
             self.q, self.theta = q, theta
             self.tau = self._k * (theta - q)
             return
-        a = self._a
+        if dt is None or dt == h:
+            a = self._a
+        else:
+            a = 1.0 - math.exp(-self._w * dt)
+            h = dt
         q_dot = self.q_dot + a * ((q - self.q) / h - self.q_dot)
         theta_dot = self.theta_dot + a * ((theta - self.theta) / h - self.theta_dot)
         if self._higher:

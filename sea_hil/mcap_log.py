@@ -421,6 +421,18 @@ class McapLogger:
         """Enqueue a ``/log`` entry (level DEBUG/INFO/WARNING/ERROR/FATAL)."""
         return self._put((_EVENT, LOG_TOPIC, log_time_ns, level, text, name), LOG_TOPIC)
 
+    def add_drops(self, by_topic: dict[str, int]) -> None:
+        """Count records dropped before they reached this logger (:mod:`sea_hil.mcap_process`)."""
+        with self._drop_lock:
+            for topic, n in by_topic.items():
+                self.dropped += n
+                self._dropped_by_topic[topic] = self._dropped_by_topic.get(topic, 0) + n
+
+    @property
+    def last_time_ns(self) -> int:
+        """Latest log time written so far (ns)."""
+        return self._last_time
+
     # -- lifecycle
 
     def start(self) -> None:

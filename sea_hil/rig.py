@@ -584,7 +584,7 @@ class VirtualRig:
         # Frames are handled the moment they arrive (the plant is first advanced to "now"); between
         # frames the thread wakes only for heartbeats and watchdogs, at 1 ms resolution, so an
         # in-process rig leaves the host's control thread the CPU (and the GIL).
-        poll = min(self.dt / 5.0, 1e-3)
+        poll = 1e-3
         while not self._stop.is_set():
             try:
                 msg = self.bus.recv(timeout=poll)

@@ -58,7 +58,9 @@ class RunResult:
 
 def _open_logger(path: Path, config: Config, scenario: Scenario, interface: str, channel: str,
                  lockstep: bool):
+    """Thread writer in lockstep (deterministic, no deadlines); a writer process in real time."""
     from sea_hil.mcap_log import McapLogger
+    from sea_hil.mcap_process import ProcessMcapLogger
 
     meta = {  # the logger adds sea-hil version, git revision and the DBC's sha256
         "sea-hil": {
@@ -71,7 +73,8 @@ def _open_logger(path: Path, config: Config, scenario: Scenario, interface: str,
         },
     }
     attachments = [("config.yaml", dump_config(config).encode(), "application/yaml")]
-    logger = McapLogger(path, metadata=meta, attachments=attachments, dbc_path=DBC_PATH)
+    kind = McapLogger if lockstep else ProcessMcapLogger
+    logger = kind(path, metadata=meta, attachments=attachments, dbc_path=DBC_PATH)
     logger.start()
     return logger
 

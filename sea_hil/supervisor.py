@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 from sea_hil.config import Config
 from sea_hil.plausibility import MomentumCheck
+from sea_hil.protocol import EncoderScale
 
 
 class State(enum.Enum):
@@ -159,7 +160,8 @@ class Supervisor:
         friction = config.rig.plant.friction
         self.momentum = MomentumCheck(
             config.rig.plant.motor_inertia, self.period, sup.model_check_window, sup.model_check_tolerance,
-            sup.model_check_relative, friction.motor_coulomb, friction.motor_viscous)
+            sup.model_check_relative, friction.motor_coulomb, friction.motor_viscous,
+            EncoderScale.from_rig(config.rig).rad_per_motor_count)
         self.state = State.INIT
         self.reason = Reason.NONE
         self.text = ""
@@ -297,7 +299,7 @@ class Supervisor:
                     f"{which} encoder moved {step:.4f} rad in {self._gap} period(s), "
                     f"physically at most {limit:.4f} rad")
         self._last_q, self._last_theta, self._gap = obs.q, obs.theta, 1
-        if self.momentum.update(obs.theta, obs.tau, obs.tau_m_applied):
+        if self.momentum.update(obs.t, obs.theta, obs.tau, obs.tau_m_applied):
             m = self.momentum
             return Reason.MOMENTUM_MISMATCH, (
                 f"flywheel momentum balance (eq. 3) off by {m.residual:+.4f} Nm s over "

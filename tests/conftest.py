@@ -44,22 +44,18 @@ from sea_hil.protocol import (
 
 LOCALHOST = "127.0.0.1"
 
-#: Config overrides for the wall-clock runs of these tests. The motor-side momentum check
-#: (sea_hil/plausibility.py) assumes samples exactly one period apart; in real time the Sync goes
-#: out ``lateness`` late (p99 1-3 ms of a 5 ms period on this shared 2-core machine), the flywheel
-#: speed it derives is off by up to lateness/period, and it stops about one run in five to ten with
-#: a false MOMENTUM_MISMATCH (known defect, reported; the lockstep tests in test_driver.py cover
-#: the check itself). These tests are about processes, buses and watchdogs, so they widen its
-#: absolute tolerance tenfold; remove this once the check accounts for the actual sample times.
-#: The passivity monitor's ACTIVE_BEHAVIOUR stop (eq. 2) integrates with the nominal period too and
-#: was seen to trip the same way at the end of a 2 s cross-process run; it is off here for the same
-#: reason (its behaviour is covered in lockstep by test_closed_loop.py / test_supervisor.py).
-REALTIME_OVERRIDES = ("supervisor.model_check_tolerance=0.02", "supervisor.stop_active_behaviour=false")
-#: For the driver *process* only: with four Python processes on two loaded cores the driver is
-#: sometimes descheduled for more than the 15 ms stall timeout, and the stall watchdog then stops the
-#: run -- correctly, but not what the cross-process tests are about. They allow 50 ms; the stall
-#: watchdog itself is tested in-process with the shipped 15 ms (test_realtime.py).
-CROSSPROCESS_OVERRIDES = (*REALTIME_OVERRIDES, "supervisor.stall_timeout_periods=10")
+#: Config overrides for the wall-clock runs of these tests. Only timing watchdogs are widened,
+#: never the physics checks (the momentum check and the passivity monitor use the measured sample
+#: times, so their shipped tolerances hold in real time). On this shared 2-core VM the OS sometimes
+#: deschedules a process for 10-50 ms (the bare sleep-loop floor in docs/performance.md shows it),
+#: which the shipped 2-sample feedback tolerance and the amplifier's 20 ms command timeout rightly
+#: treat as a fault. These tests are about processes, buses and threads working end to end; the
+#: timing watchdogs themselves are tested exactly in lockstep (test_driver.py) and the stall
+#: watchdog with its shipped 15 ms (test_realtime.py).
+REALTIME_OVERRIDES = ("supervisor.max_missed_samples=10", "rig.amplifier.command_timeout=0.1")
+#: For the driver *process* (the rig process keeps its shipped 20 ms command timeout, which the
+#: kill -9 test measures): feedback over python-can-remote's websocket and a 50 ms stall timeout.
+CROSSPROCESS_OVERRIDES = ("supervisor.max_missed_samples=10", "supervisor.stall_timeout_periods=10")
 
 
 def free_port() -> int:

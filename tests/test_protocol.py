@@ -10,6 +10,7 @@ import can
 import canmatrix
 import canmatrix.formats
 import pytest
+from crc import Calculator, Crc8
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -212,6 +213,8 @@ def test_canmatrix_decodes_our_frames_to_the_same_values(payload: Payload, count
 
 # --------------------------------------------------------------------------- CRC
 
+CATALOGUE_CRC8 = Calculator(Crc8.SAEJ1850)
+
 
 def test_crc_check_value() -> None:
     assert crc8_sae_j1850(b"123456789") == 0x4B
@@ -221,7 +224,8 @@ def test_crc_check_value() -> None:
 @SETTINGS
 @given(data=st.binary(max_size=16))
 def test_crc_library_matches_reference(data: bytes) -> None:
-    assert crc8_sae_j1850(data) == reference_crc8(data)
+    """autosar-e2e's C CRC = a bitwise reference = the `crc` package's catalogue CRC-8/SAE-J1850."""
+    assert crc8_sae_j1850(data) == reference_crc8(data) == CATALOGUE_CRC8.checksum(data)
 
 
 def few_examples() -> list[can.Message]:
