@@ -380,13 +380,6 @@ class Driver:
         amp = cfg.rig.amplifier
         configure = Configure(command_timeout=amp.command_timeout, current_limit=amp.current_limit,
                               host_heartbeat_timeout=amp.host_heartbeat_timeout)
-        sent: list[can.Message] = []
-
-        def send_configure() -> None:
-            msg = self.send(configure)
-            if msg is not None:
-                sent.append(msg)
-
         # An Ack BAD_E2E is not an answer to wait for: the amplifier rejected that frame's alive
         # counter (after a host restart its counter monitor still holds the previous host's last
         # counter, so Configure with counter 0 can be "repeated"); the resend every heartbeat period
@@ -395,7 +388,7 @@ class Driver:
             "Configure", Node.AMPLIFIER, "Ack",
             lambda r: isinstance(r.payload, Ack) and r.payload.acked is AckedMessage.CONFIGURE
             and r.payload.result is not AckResult.BAD_E2E,
-            timeout, resend=send_configure)
+            timeout, resend=lambda: self.send(configure))
         assert isinstance(ack.payload, Ack)
         if ack.payload.result is not AckResult.ACCEPTED:
             raise BringupError(f"AMPLIFIER refused Configure {configure}: {ack.payload.result.name}")

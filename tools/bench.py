@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import gc
 import json
 import math
 import os
@@ -41,10 +40,8 @@ from sea_hil.session import RunOptions, RunResult, run_session
 
 RATES = (200.0, 1000.0)
 SCENARIO = "paper-pull-release"
-#: at 1 kHz the default stability_margin (0.01 on the per-sample spectral radius) rejects the
-#: 200 Hz gains: a fixed continuous-time pole lies closer to |z| = 1 at a higher rate (see
-#: docs/performance.md); 0.001 is what the same gains pass at 1 kHz
-RATE_OVERRIDES = {1000.0: ["controller.stability_margin=0.001"]}
+#: no per-rate config: the stability check's margin is a rate-independent decay rate
+RATE_OVERRIDES: dict[float, list[str]] = {}
 KEYS = ("p50", "p99", "p99.9", "max")
 CYCLICTEST_HIST_US = 20_000  # histogram range of cyclictest (us); later samples are overflows
 
@@ -56,17 +53,18 @@ class Variant:
     name: str
     log: bool
     overrides: tuple[str, ...] = ()
-    prefreeze_gc: bool = False  # gc.collect() + gc.freeze() in the bench before the run
 
 
 VARIANTS = (
-    Variant("as-configured", log=True),
-    Variant("log, heap pre-frozen", log=True, prefreeze_gc=True),
-    Variant("no log, heap pre-frozen", log=False, prefreeze_gc=True),
+    Variant("as configured, full log", log=True),
+    Variant("as configured, no log", log=False),
 )
-#: at 1 kHz also with the stall watchdog at the same wall-clock timeout as at 200 Hz (15 ms)
-EXTRA_1K = (Variant("log, heap pre-frozen, stall 15 ms", log=True, prefreeze_gc=True,
-                    overrides=("supervisor.stall_timeout_periods=15",)),)
+#: at 1 kHz also with the host's timing watchdogs at the wall-clock values they have at 200 Hz
+#: (stall 15 ms, 10 ms of bridged feedback, 25 ms of overruns)
+WATCHDOGS_200HZ = ("supervisor.stall_timeout_periods=15", "supervisor.max_missed_samples=10",
+                   "supervisor.max_consecutive_overruns=25")
+EXTRA_1K = (Variant("200 Hz watchdog times, full log", log=True, overrides=WATCHDOGS_200HZ),
+            Variant("200 Hz watchdog times, no log", log=False, overrides=WATCHDOGS_200HZ))
 
 
 @dataclass
@@ -117,16 +115,8 @@ def realtime_run(rate: float, duration: float, variant: Variant, out: Path) -> d
     config = rate_config(rate, variant.overrides)
     scenario = load_scenario(SCENARIO)
     log_path = out / f"rt_{rate:g}hz_{re.sub(r'[^a-z0-9]+', '-', variant.name)}.mcap" if variant.log else None
-    if variant.prefreeze_gc:
-        gc.collect()
-        gc.freeze()
     t0 = time.perf_counter()
-    try:
-        result = run_session(config, scenario, RunOptions(duration=duration, lockstep=False,
-                                                          log_path=log_path))
-    finally:
-        if variant.prefreeze_gc:
-            gc.unfreeze()
+    result = run_session(config, scenario, RunOptions(duration=duration, lockstep=False, log_path=log_path))
     wall = time.perf_counter() - t0
     expected = max(1, round(duration * rate))
     s = result.summary
