@@ -80,10 +80,12 @@ class RealtimeSettings:
     freeze_gc: bool = True  # gc.collect() + gc.freeze() + gc.disable() for the run
     switch_interval: float | None = 5e-4  # s, GIL hand-over interval while running (None: leave)
     _saved_interval: float | None = field(default=None, init=False, repr=False)
+    _prepared: bool = field(default=False, init=False, repr=False)
 
     def prepare(self) -> list[str]:
         """Process-wide settings: garbage collector and the interpreter's thread switch interval."""
         report = []
+        self._prepared = True
         if self.freeze_gc:
             gc.collect()
             gc.freeze()
@@ -120,7 +122,10 @@ class RealtimeSettings:
         return report
 
     def restore(self) -> None:
-        """Undo the process-wide settings."""
+        """Undo the process-wide settings of :meth:`prepare` (idempotent)."""
+        if not self._prepared:
+            return
+        self._prepared = False
         if self.freeze_gc:
             gc.enable()
             gc.unfreeze()

@@ -28,7 +28,7 @@ from sea_hil.torque_control import TorqueController
 class Sample:
     """One cycle's feedback."""
 
-    t: float  # s, when the sample was taken (simulated time, or the feedback's arrival in real time)
+    t: float  # s, when the sample was taken (the nodes sample on Sync: the Sync's send time)
     motor_counts: int  # unwrapped (continuous) motor encoder counts
     load_counts: int  # unwrapped load encoder counts
     valid: bool = True  # False: feedback missing/stale/corrupt -> bridged (extrapolated)

@@ -203,12 +203,14 @@ class Driver:
         self.codec = Codec(axis=config.rig.bus.axis)
         self.endpoint = Endpoint(self.codec)
         self.scale = EncoderScale.from_rig(config.rig)
-        self.heartbeat_period = self.codec.cycle_time("HeartbeatHost") or 0.1
+        self.heartbeat_period = self.codec.heartbeat_period(Node.HOST)  # s, the host's own
         self.controller = SafetyController(config)
-        self.supervisor = Supervisor(config, self.heartbeat_period)
+        # the watched nodes' heartbeat period sets the supervisor's heartbeat timeout
+        self.supervisor = Supervisor(config, max(self.codec.heartbeat_period(n) for n in WATCHED_NODES))
         self.motor_unwrap = CountUnwrapper(self.codec.counts_modulo)
         self.load_unwrap = CountUnwrapper(self.codec.counts_modulo)
         self._send_lock = threading.Lock()
+        self._shut_down = False  # set by shutdown(): no AmpCommand may enable the amplifier after it
         self._id_feedback = self.codec.frame_id("EncoderFeedback")
         self._id_status = self.codec.frame_id("AmpStatus")
         self.last_heartbeat: dict[Node, float] = {}
@@ -225,6 +227,7 @@ class Driver:
         self._host_state = NodeState.BOOT
         self._t0 = 0.0
         self._cycle = 0
+        self._echo = 0  # SyncEcho expected from the replies to the current Sync
         self.stall: StallWatchdog | None = None
         self.last_output: ControlOutput | None = None
         self.realtime_report: list[str] = []  # what the real-time settings did (real time only)
@@ -244,8 +247,14 @@ class Driver:
         return self.clock.wall_ns()
 
     def send(self, payload: Payload) -> can.Message | None:
-        """Encode with the next alive counter, send, log; a send failure is a bus error."""
+        """Encode with the next alive counter, send, log; a send failure is a bus error.
+
+        Once the amplifier was disabled for good (:meth:`shutdown`, or the stall watchdog), no
+        AmpCommand can enable it again: such a command goes out as a disable.
+        """
         with self._send_lock:
+            if isinstance(payload, AmpCommand) and payload.enable and self._torque_latched_off():
+                payload = AmpCommand(current=0.0, enable=False, sync_echo=payload.sync_echo)
             msg = self.endpoint.make(payload, timestamp=self.clock.now() if self.lockstep else 0.0)
             try:
                 self.bus.send(msg, timeout=self.period)
@@ -257,14 +266,21 @@ class Driver:
         self.pump()
         return msg
 
+    def _torque_latched_off(self) -> bool:
+        return self._shut_down or (self.stall is not None and self.stall.tripped.is_set())
+
     def _send_disable_from_watchdog(self) -> None:
-        """Stall watchdog path: disable without waiting on a stalled control thread's lock."""
+        """Stall watchdog path: disable without waiting long on a stalled control thread's lock.
+
+        The alive counter comes from the same thread-safe counter source as the control thread's,
+        so the amplifier never sees this disable as a repeated frame.
+        """
         got = self._send_lock.acquire(timeout=self.period)
+        msg = self.endpoint.make(AmpCommand(current=0.0, enable=False, sync_echo=self._cycle))
         try:
-            msg = self.endpoint.make(AmpCommand(current=0.0, enable=False, sync_echo=self._cycle))
             self.bus.send(msg, timeout=self.period)
-        except can.CanError:
-            pass
+        except can.CanError as exc:
+            self._bus_error = f"stall watchdog could not send the disable: {exc}"
         finally:
             if got:
                 self._send_lock.release()
@@ -322,6 +338,15 @@ class Driver:
             if remaining <= 0 and not self.lockstep:
                 return None
 
+    def _since_bringup(self) -> float:
+        """The supervisor's time base: s since bring-up started (its transitions are in it)."""
+        return self.clock.now() - self._t0
+
+    def _answers_this_sync(self, r: Received) -> bool:
+        """A fresh reply to the current Sync: feedback or status whose SyncEcho is ``_echo``."""
+        p = r.payload
+        return isinstance(p, (EncoderFeedback, AmpStatus)) and p.sync_echo == self._echo
+
     def _host_heartbeat(self, force: bool = False) -> None:
         now = self.clock.now()
         if force or now >= self._next_heartbeat:
@@ -353,7 +378,7 @@ class Driver:
         cfg = self.config
         timeout = cfg.supervisor.bringup_timeout
         self._t0 = self.clock.now()
-        self._event("INFO", self.supervisor.start_bringup(self._t0).text)
+        self._event("INFO", self.supervisor.start_bringup(0.0).text)
         self._log_supervisor(True)
         self._host_state = NodeState.PREOP
         major, _minor = self.codec.version
@@ -417,7 +442,7 @@ class Driver:
                 raise BringupError(f"AMPLIFIER did not enable: state {status.state.name}, "
                                    f"faults {status.faults!r} (AmpStatus 0x{self._id_status:03X})")
         self._host_state = NodeState.OPERATIONAL
-        self._event("INFO", self.supervisor.bringup_complete(self.clock.now()).text)
+        self._event("INFO", self.supervisor.bringup_complete(self._since_bringup()).text)
         self._log_supervisor(True)
 
     def _reset_latched_faults(self, status: AmpStatus, timeout: float) -> AmpStatus:
@@ -456,13 +481,13 @@ class Driver:
         start = self.clock.now()
         while self.clock.now() - start < timeout:
             self._cycle += 1
-            echo = self._cycle & 0xFF
+            echo = self.codec.sync_echo(self._cycle)
             self.send(Sync(self._cycle))
             got_fb = got_st = None
             end = self.clock.now() + self.period
             while (got_fb is None or got_st is None) and self.clock.now() < end:
-                r = self._drain(end, lambda r, e=echo: isinstance(r.payload, (EncoderFeedback, AmpStatus))
-                                and r.payload.sync_echo == e)
+                self._echo = echo
+                r = self._drain(end, self._answers_this_sync)
                 if r is None:
                     break
                 if isinstance(r.payload, EncoderFeedback):
@@ -483,8 +508,7 @@ class Driver:
 
     # ------------------------------------------------------------------------- loop
 
-    def run(self, duration: float | None = None, stop: threading.Event | None = None,
-            on_status: Callable[[int, ControlOutput, Decision, float], None] | None = None) -> RunSummary:
+    def run(self, duration: float | None = None, stop: threading.Event | None = None) -> RunSummary:
         """Run the control loop until ``duration`` (s of clock time), ``stop``, or a safety stop."""
         summary = RunSummary()
         cfg = self.config
@@ -498,6 +522,8 @@ class Driver:
             summary.realtime_report = self.realtime_report
             for line in summary.realtime_report:
                 self._event("INFO", f"real-time: {line}")
+            if self.stall is not None:
+                self.stall.stop()  # a watchdog of an earlier run() of this driver
             self.stall = StallWatchdog(cfg.supervisor.stall_timeout_periods * period,
                                        self._send_disable_from_watchdog, self._on_stall)
             self.stall.start()
@@ -517,12 +543,12 @@ class Driver:
                 if self.supervisor.state is State.SAFE:
                     break
                 if stop is not None and stop.is_set():
-                    decision = self.supervisor.trip(self.clock.now(), Reason.USER_STOP, "stop requested")
+                    decision = self.supervisor.trip(self._since_bringup(), Reason.USER_STOP, "stop requested")
                     self._log_supervisor(True)
                     self._command(decision, None)
                     break
                 if n_max is not None and k >= n_max and self.supervisor.state is State.RUNNING:
-                    decision = self.supervisor.trip(self.clock.now(), Reason.END_OF_RUN, "end of run")
+                    decision = self.supervisor.trip(self._since_bringup(), Reason.END_OF_RUN, "end of run")
                     self._log_supervisor(True)
                     self._command(decision, None)
                     break
@@ -530,15 +556,16 @@ class Driver:
                 self.clock.sleep_until(scheduled)
                 woke = self.clock.now()
                 self._cycle += 1
-                echo = self._cycle & 0xFF
+                echo = self.codec.sync_echo(self._cycle)
+                self._echo = echo
                 self.send(Sync(self._cycle))
+                t_sync = self.clock.now()  # the nodes sample on Sync: this cycle's sample instant
                 fb: EncoderFeedback | None = None
                 st: AmpStatus | None = None
                 arrival = float("nan")
                 fb_deadline = scheduled + deadline_frac * period
                 while fb is None or st is None:
-                    r = self._drain(fb_deadline, lambda r, e=echo: isinstance(
-                        r.payload, (EncoderFeedback, AmpStatus)) and r.payload.sync_echo == e)
+                    r = self._drain(fb_deadline, self._answers_this_sync)
                     if r is None:
                         break
                     if isinstance(r.payload, EncoderFeedback):
@@ -547,16 +574,14 @@ class Driver:
                     else:
                         st = r.payload
                 t_compute = time.perf_counter()
-                # The sample instant: when its feedback arrived (in lockstep: the scheduled time).
-                t_sample = scheduled - t_start + (arrival if fb is not None else 0.0)
-                output, obs = self._step(t_sample, fb, st, decision, overrun)
+                output, obs = self._step(t_sync - t_start, t_sync - self._t0, fb, st, decision, overrun)
                 decision = self.supervisor.step(obs)
                 self._command(decision, output)
                 compute_s = time.perf_counter() - t_compute
                 t_sent = self.clock.now()
                 # When this command takes effect, as seen from this cycle's sample (the lockstep
                 # rig applies it from the start of the next period).
-                self._command_latency = 0.0 if self.lockstep else t_sent - scheduled
+                self._command_latency = 0.0 if self.lockstep else t_sent - t_sync
                 self._host_heartbeat()
                 if self.stall is not None:
                     self.stall.feed()
@@ -588,15 +613,19 @@ class Driver:
                     level = "INFO" if self.supervisor.reason in NORMAL_REASONS else "WARNING"
                     self._event(level, f"supervisor -> {decision.state.value}: "
                                        f"{decision.reason.name}: {decision.text}")
-                if on_status is not None:
-                    on_status(k, output, decision, woke - scheduled)
                 k += 1
             self._observe_after_stop(t_start + k * period)
+        except BaseException as exc:
+            # Torque off from the control thread itself, at once, and say why in the log.
+            decision = self.supervisor.trip(self._since_bringup(), Reason.EXCEPTION,
+                                            f"control loop failed: {exc!r}")
+            self._command(decision, None)
+            self._log_supervisor(True)
+            self._event("FATAL", f"control loop failed: {exc!r}")
+            raise
         finally:
             if self.stall is not None:
                 self.stall.disarm()
-            if not self.lockstep:
-                self.realtime.restore()
         summary.cycles = k
         summary.final_state = self.supervisor.state.value
         summary.reason = self.supervisor.reason.name
@@ -637,9 +666,13 @@ class Driver:
             if self.stall is not None:
                 self.stall.feed()
 
-    def _step(self, t: float, fb: EncoderFeedback | None, st: AmpStatus | None,
+    def _step(self, t: float, t_bringup: float, fb: EncoderFeedback | None, st: AmpStatus | None,
               decision: Decision, overrun: bool) -> tuple[ControlOutput, Observation]:
-        """Controller and observation for one cycle (pure core calls)."""
+        """Controller and observation for one cycle (pure core calls).
+
+        ``t``: the sample instant in s since the loop started (the reference trajectory's time);
+        ``t_bringup``: the same instant in the supervisor's time base (s since bring-up started).
+        """
         if fb is not None:
             motor = self.motor_unwrap.update(fb.motor_counts)
             load = self.load_unwrap.update(fb.load_counts)
@@ -656,10 +689,10 @@ class Driver:
                 hb_node, hb_age = node.name, age
         rejected_delta = 0
         if st is not None:
-            rejected_delta = (st.rejected_commands - self._rejected_baseline) % 256
+            rejected_delta = (st.rejected_commands - self._rejected_baseline) % self.codec.rejected_modulo
             self._rejected_baseline = st.rejected_commands
         obs = Observation(
-            t=t, feedback_ok=fb is not None,
+            t=t_bringup, feedback_ok=fb is not None,
             encoder_error=fb is not None and (fb.motor_error or fb.load_error),
             q=self.scale.q(load), theta=self.scale.theta(motor), tau=output.tau,
             tau_m_applied=output.tau_m_applied,
@@ -688,7 +721,10 @@ class Driver:
     # --------------------------------------------------------------------- shutdown
 
     def shutdown(self) -> None:
-        """Disable the amplifier (always), then stop the watchdog thread. The caller closes the bus."""
+        """Disable the amplifier for good (a control thread still running cannot re-enable it),
+        stop the watchdog thread, undo the real-time settings. The caller closes the bus."""
+        with self._send_lock:
+            self._shut_down = True
         try:
             self.send(AmpCommand(current=0.0, enable=False, sync_echo=self._cycle))
             self._host_state = NodeState.PREOP
@@ -696,6 +732,8 @@ class Driver:
         finally:
             if self.stall is not None:
                 self.stall.stop()
+            if not self.lockstep:
+                self.realtime.restore()
 
     # ---------------------------------------------------------------------- logging
 

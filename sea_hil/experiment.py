@@ -50,6 +50,9 @@ PAPER = {
 
 #: Simulated seconds of the shortened (``--short``) runs: the first pull and its release.
 SHORT_DURATION = 7.0
+#: The load counts as held still below this speed (rad/s) and beyond this deflection (rad).
+HELD_SPEED = 0.05
+HELD_DEFLECTION = 0.5
 #: "Above a limit" means above it by more than float round-off (E_p = E_max exactly when limited).
 ABOVE = 1.0 + 1e-9
 #: After a release, the actuation power must be back under P_max within this time (s)
@@ -63,6 +66,7 @@ class Metrics:
 
     duration: float
     E_p_peak: float
+    held_energy_true: float  # max 1/2 |tau q| of the true state while the load is held still, J
     tau_peak: float
     P_act_peak: float
     P_act_true_peak: float
@@ -109,8 +113,16 @@ def analyse(log_path: Path, config: Config, scenario: Scenario) -> Metrics:
     dt = config.rig.period
     e_max = config.controller.safety.energy_max
     p_max = config.controller.safety.power_max
-    tt = truth[LOG_TIME] * 1e-9 - t0 if truth.get(LOG_TIME) is not None and truth[LOG_TIME].size else t
-    p_true = truth.get("P_act", np.zeros_like(t))
+    if truth.get(LOG_TIME) is None or not truth[LOG_TIME].size:
+        raise ValueError(f"{log_path}: no /sim/truth (the report needs the virtual rig's ground truth)")
+    # the true state while the controller ran (after its last cycle the torque is off: the
+    # post-stop observation belongs to the stop, not to the rendered impedance)
+    tt = truth[LOG_TIME] * 1e-9 - t0
+    controlled = tt <= (t[-1] if t.size else 0.0)
+    truth = {name: values[controlled] for name, values in truth.items()}
+    tt = tt[controlled]
+    p_true = truth["P_act"]
+    held = (np.abs(truth["q_dot"]) < HELD_SPEED) & (np.abs(truth["q"]) > HELD_DEFLECTION)
     after = []
     for release in release_times(scenario):
         idx = np.searchsorted(t, release + CONVERGENCE_WINDOW)
@@ -120,6 +132,8 @@ def analyse(log_path: Path, config: Config, scenario: Scenario) -> Metrics:
     return Metrics(
         duration=float(t[-1]) if t.size else 0.0,
         E_p_peak=float(np.nanmax(energy["E_p"])),
+        held_energy_true=float(np.max(0.5 * np.abs(truth["tau"][held] * truth["q"][held])))
+        if held.any() else float("nan"),
         tau_peak=float(np.nanmax(np.abs(state["tau"]))),
         P_act_peak=float(np.nanmax(energy["P_act"])),
         P_act_true_peak=float(np.nanmax(p_true)) if p_true.size else float("nan"),
@@ -142,8 +156,10 @@ def claims(m_off: Metrics, m_on: Metrics, config: Config) -> list[tuple[str, boo
         ("Without modulation, releasing the stored energy gives a peak actuation power of over 3.3 W",
          m_off.P_act_true_peak > 3.3,
          f"true peak {m_off.P_act_true_peak:.2f} W, measured {m_off.P_act_peak:.2f} W"),
-        (f"With modulation, the stored energy is limited to E_max = {e_max} J (within 2 %)",
-         m_on.E_p_peak <= 1.02 * e_max, f"peak E_p {m_on.E_p_peak:.3f} J"),
+        (f"With modulation, the stored energy is limited to E_max = {e_max} J",
+         m_on.E_p_peak <= 1.02 * e_max and m_on.held_energy_true <= 1.05 * e_max,
+         f"peak E_p {m_on.E_p_peak:.3f} J (eq. 16); energy of the spring the load really feels while "
+         f"held, 1/2 |tau q| from the rig's true state: {m_on.held_energy_true:.3f} J"),
         ("With modulation, the power is briefly above the limit just after release, then converges",
          m_on.longest_P_excursion < CONVERGENCE_WINDOW and all(p <= p_max for p in m_on.P_after_release),
          f"longest excursion above {p_max} W: {m_on.longest_P_excursion:.3f} s measured, "

@@ -33,7 +33,7 @@ from sea_hil.protocol import (
 def example_cycle(codec: Codec, scale: EncoderScale, cycle: int = 1) -> list[tuple[str, Payload]]:
     """A representative set of frames: bring-up, then one control cycle (load at 0.5 rad)."""
     major, minor = codec.version
-    echo = cycle & 0xFF
+    echo = codec.sync_echo(cycle)
     return [
         ("host heartbeat", Heartbeat(Node.HOST, NodeState.OPERATIONAL, major, minor, 1.0)),
         ("amplifier heartbeat", Heartbeat(Node.AMPLIFIER, NodeState.PREOP, major, minor, 1.0)),

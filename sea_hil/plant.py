@@ -170,19 +170,19 @@ class Plant:
             return 0.0
         return max(-lim, min(lim, current_command))
 
-    def friction(self, state: PlantState) -> tuple[float, float]:
-        """Nonlinear (Coulomb, tanh-smoothed) friction torques on motor and load, Nm."""
+    def friction(self, theta_dot: float, q_dot: float) -> tuple[float, float]:
+        """Nonlinear (Coulomb, tanh-smoothed) friction torques on motor and load (Nm) at the
+        given speeds (rad/s); the viscous part is in the linear model."""
         vc = self.coulomb_velocity
-        return (-self.motor_coulomb * math.tanh(state.theta_dot / vc),
-                -self.load_coulomb * math.tanh(state.q_dot / vc))
+        return (-self.motor_coulomb * math.tanh(theta_dot / vc),
+                -self.load_coulomb * math.tanh(q_dot / vc))
 
     # -- integration
 
     def _substep(self, x: list[float], u: float, external: ExternalTorque, t: float,
                  phi: list[list[float]], gam: list[list[float]]) -> list[float]:
-        vc = self.coulomb_velocity
-        tau_nm = -self.motor_coulomb * math.tanh(x[1] / vc)
-        tau_nl = -self.load_coulomb * math.tanh(x[3] / vc) + external.torque(t, x[2], x[3])
+        tau_nm, tau_nl = self.friction(x[1], x[3])
+        tau_nl += external.torque(t, x[2], x[3])
         out = []
         for r in range(5):
             pr, gr = phi[r], gam[r]

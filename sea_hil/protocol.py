@@ -19,6 +19,7 @@ from __future__ import annotations
 import enum
 import hashlib
 import math
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -451,7 +452,12 @@ class Codec:
                 raise ProtocolError(f"{self.dbc_path}: message {name} missing")
         self._heartbeat_node = {self._by_name[n].frame_id + axis: node
                                 for node, n in HEARTBEAT_NAMES.items()}
+        for n in HEARTBEAT_NAMES.values():
+            if not self._by_name[n].cycle_time:
+                raise ProtocolError(f"{self.dbc_path}: {n} has no GenMsgCycleTime (the heartbeat period)")
         self.counts_modulo = 1 << self.signal_bits("EncoderFeedback", "MotorCounts")
+        self._echo_mask = (1 << self.signal_bits("EncoderFeedback", "SyncEcho")) - 1
+        self.rejected_modulo = 1 << self.signal_bits("AmpStatus", "RejectedCommands")
         self.sha256 = hashlib.sha256(self.dbc_path.read_bytes()).hexdigest()
 
     # -- IDs and metadata
@@ -474,6 +480,16 @@ class Codec:
         """The DBC's GenMsgCycleTime of ``name`` in s, or None if event-driven."""
         ms = self._by_name[name].cycle_time
         return ms / 1000.0 if ms else None
+
+    def sync_echo(self, cycle: int) -> int:
+        """The SyncEcho that answers Sync ``cycle`` (the cycle counter's low bits)."""
+        return cycle & self._echo_mask
+
+    def heartbeat_period(self, node: Node) -> float:
+        """Heartbeat period of ``node`` in s (its heartbeat's GenMsgCycleTime; always set)."""
+        ms = self._by_name[HEARTBEAT_NAMES[node]].cycle_time
+        assert ms, "checked at construction"
+        return ms / 1000.0
 
     def signal_bits(self, message: str, signal: str) -> int:
         """Bit length of a signal (e.g. the encoder counter width)."""
@@ -581,15 +597,17 @@ class CounterMonitor:
 
 
 class CounterSource:
-    """Per-frame alive counters on the sending side."""
+    """Per-frame alive counters on the sending side (thread-safe: two threads may send one ID)."""
 
     def __init__(self) -> None:
         self._next: dict[str, int] = {}
+        self._lock = threading.Lock()
 
     def next(self, name: str) -> int:
         """The counter for the next frame of DBC message ``name``."""
-        value = self._next.get(name, 0)
-        self._next[name] = (value + 1) % COUNTER_MODULO
+        with self._lock:
+            value = self._next.get(name, 0)
+            self._next[name] = (value + 1) % COUNTER_MODULO
         return value
 
 

@@ -32,7 +32,8 @@ Every fault edge (raised or cleared) sends ``Emergency`` (NodeId AMPLIFIER, Erro
 fault, FaultBits = all latched bits after the edge, Active).
 
 Configure (valid): Ack ACCEPTED and applied only when DISABLED; WRONG_STATE otherwise;
-OUT_OF_RANGE when CurrentLimit is 0 or above the hardware limit. FaultReset (valid): each latched
+OUT_OF_RANGE when CurrentLimit is 0 or above the hardware limit, or a timeout is outside its
+DBC range. FaultReset (valid): each latched
 fault whose cause is gone is cleared (command timeout: a valid AmpCommand arrived within the
 timeout; host heartbeat: one arrived within its timeout; overvelocity: speed below the limit;
 injected faults: when their injection window has ended); Ack ACCEPTED when none is left (state
@@ -174,7 +175,7 @@ class VirtualRig:
         self._tx = {Node.ENCODER: CounterSource(), Node.AMPLIFIER: CounterSource()}
         self._last_counter: dict[tuple[Node, str], int] = {}
         amp = rig.amplifier
-        self._hb_period = self.codec.cycle_time("HeartbeatEncoder") or 0.1
+        self._hb_period = self.codec.heartbeat_period(Node.ENCODER)  # both nodes share the DBC period
         # amplifier firmware state
         self.amp_state = AmpState.DISABLED
         self.faults = AmpFault.NONE
@@ -325,7 +326,7 @@ class VirtualRig:
         self._synced = True
         self._encoder_operational = True
         self._housekeeping(now)
-        echo = sync.cycle & 0xFF
+        echo = self.codec.sync_echo(sync.cycle)
         s = self.state
         counts = self._sample(s)
         self._send(Node.ENCODER, EncoderFeedback(sync_echo=echo, motor_counts=counts[0],
@@ -375,7 +376,9 @@ class VirtualRig:
         hw = self.config.rig.amplifier.current_limit
         if self.amp_state is not AmpState.DISABLED:
             result = AckResult.WRONG_STATE
-        elif not (0.0 < c.current_limit <= hw) or c.command_timeout <= 0.0 or c.host_heartbeat_timeout <= 0.0:
+        elif not (0.0 < c.current_limit <= hw) or not self._in_dbc_range(
+                "CommandTimeout", c.command_timeout) or not self._in_dbc_range(
+                "HostHeartbeatTimeout", c.host_heartbeat_timeout):
             result = AckResult.OUT_OF_RANGE
         else:
             result = AckResult.ACCEPTED
@@ -385,6 +388,12 @@ class VirtualRig:
         self._event("info" if result is AckResult.ACCEPTED else "warning",
                     f"amplifier: Configure {c} -> {result.name}")
         self._send(Node.AMPLIFIER, Ack(AckedMessage.CONFIGURE, result, r.counter))
+
+    def _in_dbc_range(self, signal: str, value: float) -> bool:
+        """``value`` (SI) within the DBC's [minimum, maximum] of Configure.``signal``."""
+        sig = self.codec.message("Configure").get_signal_by_name(signal)
+        return (sig.minimum is None or value >= sig.minimum - 1e-12) and (
+            sig.maximum is None or value <= sig.maximum + 1e-12)
 
     def _cause_active(self, bit: AmpFault, now: float) -> bool:
         if bit is AmpFault.COMMAND_TIMEOUT:

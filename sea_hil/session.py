@@ -153,16 +153,28 @@ def run_session(config: Config, scenario: Scenario, options: RunOptions) -> RunR
             rig.stop()
         dropped = 0
         log_path = None
-        if logger is not None:
-            dropped = logger.dropped
-            log_path = logger.close()
-        with contextlib.suppress(Exception):
-            host_bus.shutdown()
-        if rig_bus is not None:
+        try:
+            if logger is not None:
+                log_path = logger.close()
+                dropped = logger.dropped  # after close: a writer process reports its drops then
+        finally:
             with contextlib.suppress(Exception):
-                rig_bus.shutdown()
-    return RunResult(summary=result_summary, log_path=log_path, expected_stop=bool(scenario.faults),
+                host_bus.shutdown()
+            if rig_bus is not None:
+                with contextlib.suppress(Exception):
+                    rig_bus.shutdown()
+    return RunResult(summary=result_summary, log_path=log_path,
+                     expected_stop=_stopped_by_an_injected_fault(result_summary, scenario),
                      bringup_error=bringup_error, dropped_log_records=dropped)
+
+
+def _stopped_by_an_injected_fault(summary: RunSummary, scenario: Scenario) -> bool:
+    """A fault stop that came at or after the first fault the scenario injects on purpose."""
+    if not scenario.faults or not summary.fault:
+        return False
+    first = min(f.at for f in scenario.faults)
+    stops = [t for t, state, _reason, _text in summary.transitions if state in ("STOPPING", "SAFE")]
+    return bool(stops) and stops[0] >= first - 1e-9
 
 
 def _run_in_thread(driver: Driver, duration: float, stop: threading.Event | None) -> RunSummary:
@@ -183,11 +195,14 @@ def _run_in_thread(driver: Driver, duration: float, stop: threading.Event | None
             thread.join(timeout=0.1)
     except KeyboardInterrupt:
         stop.set()
-        thread.join(timeout=5.0)
+        with contextlib.suppress(KeyboardInterrupt):
+            thread.join(timeout=5.0)
     if "error" in box:
         raise box["error"]  # type: ignore[misc]
     summary = box.get("summary")
-    assert isinstance(summary, RunSummary)
+    if not isinstance(summary, RunSummary):
+        raise RuntimeError("the control thread did not stop within 5 s of the stop request; "
+                           "the amplifier is disabled by the shutdown that follows")
     return summary
 
 

@@ -330,6 +330,11 @@ def check_stability(config: Config) -> StabilityReport:
         raise ConfigError("controller.yaml", "impedance.torque_law/nominal_stiffness_ratio", (
             "torque_law 'intrinsic' renders K = k (eqs. 13-15) and needs nominal_stiffness_ratio: 1.0, "
             f"got {ctrl.impedance.nominal_stiffness_ratio!r}"))
+    if ctrl.impedance.torque_law is TorqueLaw.INTRINSIC and ctrl.safety.modulation is SafetyMode.ON:
+        raise ConfigError("controller.yaml", "impedance.torque_law/safety.modulation", (
+            "torque_law 'intrinsic' (eqs. 13-15) holds only for K = k, but the modulation of eq. (17) "
+            "lowers K (and the dissipative mode sets K = 0): use torque_law 'cascaded' with "
+            "modulation 'on'"))
     report = analyse(config)
     for p in report.points:
         if p.offending is not None:

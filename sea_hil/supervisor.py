@@ -19,7 +19,7 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
-from sea_hil.config import Config
+from sea_hil.config import Config, SafetyMode
 from sea_hil.plausibility import MomentumCheck
 from sea_hil.protocol import EncoderScale
 
@@ -43,7 +43,6 @@ class Reason(enum.IntEnum):
     END_OF_RUN = 3
     USER_STOP = 4
     RESET = 5
-    BRINGUP_FAILED = 10
     FEEDBACK_LOST = 20
     ENCODER_ERROR = 21
     IMPLAUSIBLE_ENCODER_STEP = 22
@@ -68,7 +67,6 @@ NORMAL_REASONS = frozenset({Reason.END_OF_RUN, Reason.USER_STOP})
 
 #: Stop category each fault reason leads to (0: torque off at once; 1: controlled stop).
 STOP_CATEGORY: dict[Reason, int] = {
-    Reason.BRINGUP_FAILED: 0,
     Reason.FEEDBACK_LOST: 0,
     Reason.ENCODER_ERROR: 0,
     Reason.IMPLAUSIBLE_ENCODER_STEP: 0,
@@ -154,7 +152,7 @@ class Supervisor:
         self.violation_time = sup.energy_violation_time
         self.stop_on_active = sup.stop_active_behaviour
         safety = config.controller.safety
-        limits_on = safety.modulation.value == "on" and safety.energy_max > 0 and safety.power_max > 0
+        limits_on = safety.modulation is SafetyMode.ON and safety.energy_max > 0 and safety.power_max > 0
         self.energy_limit = safety.energy_max * (1 + sup.energy_margin) if limits_on else None
         self.power_limit = safety.power_max * (1 + sup.energy_margin) if limits_on else None
         friction = config.rig.plant.friction

@@ -54,8 +54,12 @@ LOCALHOST = "127.0.0.1"
 #: watchdog with its shipped 15 ms (test_realtime.py).
 REALTIME_OVERRIDES = ("supervisor.max_missed_samples=10", "rig.amplifier.command_timeout=0.1")
 #: For the driver *process* (the rig process keeps its shipped 20 ms command timeout, which the
-#: kill -9 test measures): feedback over python-can-remote's websocket and a 50 ms stall timeout.
-CROSSPROCESS_OVERRIDES = ("supervisor.max_missed_samples=10", "supervisor.stall_timeout_periods=10")
+#: kill -9 test measures): feedback over python-can-remote's websocket and a 50 ms stall timeout;
+#: and the passivity monitor told how uncertain the moment a command takes effect is over that
+#: websocket (up to a period, not the 1 ms of a CAN bus), so it judges the energy balance with the
+#: transport's real timing instead of reporting its latency as active behaviour.
+CROSSPROCESS_OVERRIDES = ("supervisor.max_missed_samples=10", "supervisor.stall_timeout_periods=10",
+                          "controller.monitor.timing_uncertainty=0.005")
 
 
 def free_port() -> int:

@@ -19,16 +19,29 @@ def test_modulation_on_limits_energy_and_power():
     assert 5 * cfg.controller.safety.power_max > P  # bounded (paper: ~0.6 W peak vs 0.25 W limit)
 
 
+def test_the_rendered_spring_really_holds_no_more_than_E_max():
+    """E_p of eq. (16) is <= E_max by construction of (17); what the load feels is the true spring
+    torque: while the hand holds the load still, the rendered spring's energy 1/2 |tau q| (true
+    states of the plant) must stay at E_max too, up to the torque loop's tracking error."""
+    cfg = load_config()
+    run = run_scenario(cfg, "paper-pull-release-4rad")
+    E_max = cfg.controller.safety.energy_max
+    held = [0.5 * abs(tr.tau * tr.q) for tr in run.truths if abs(tr.q_dot) < 0.05 and abs(tr.q) > 0.5]
+    assert held, "the scenario holds the load out of equilibrium"
+    assert max(held) <= 1.05 * E_max
+
+
 def test_modulation_off_reaches_paper_magnitudes():
     run = run_scenario(load_config(overrides=["controller.safety.modulation=off"]))
     assert 0.4 < max(o.E_p for o in run.outputs) < 1.0  # paper: about 0.7 J
     assert max(tr.P_act for _, tr in _after(run, min(run.release_times))) > 3.3  # paper: > 3.3 W
 
 
-#: Strictly dissipative tolerance (W): the torque loop tracks tau* = -D q_dot only to the encoder
-#: resolution; one load count (2 pi / 2000 rad) of spring deflection, k * 3.1 mrad = 1.7 mNm,
-#: at a load speed of 5 rad/s is 0.009 W.
-DISSIPATIVE_TOLERANCE = 0.01
+#: Strictly dissipative tolerance (W). K = 0 renders tau* = -D q_dot, whose power is <= 0; what
+#: can push the load is the torque loop's tracking error near q_dot = 0, where tau* changes sign:
+#: a fraction of one load count (2 pi / 2000 rad) of spring deflection, k * 3.1 mrad = 1.7 mNm,
+#: at the ~0.5 rad/s of a reversal is ~1e-3 W. Measured on this scenario: 1.6e-5 W.
+DISSIPATIVE_TOLERANCE = 1e-3
 
 
 @pytest.mark.parametrize("delay", [0, 1])

@@ -28,3 +28,11 @@ def test_free_load_is_marginal_not_rejected():
     report = analyse(load_config())
     stop = next(p for p in report.points if p.name == "category-1 stop")
     assert stop.ok and stop.radius == pytest.approx(1.0, abs=1e-6)  # K = 0: rigid-body mode of the load
+
+
+def test_intrinsic_law_is_refused_with_modulation():
+    """Eqs. (13)-(15) assume K = k; the energy limit (17) lowers K."""
+    cfg = load_config(overrides=["controller.impedance.torque_law=intrinsic",
+                                 "controller.impedance.nominal_stiffness_ratio=1.0"])
+    with pytest.raises(ConfigError, match="intrinsic"):
+        check_stability(cfg)
