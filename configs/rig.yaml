@@ -33,3 +33,5 @@ bus:
   channel: sea-hil             # e.g. can0, vcan0, ws://127.0.0.1:54701/
   bitrate: 1000000             # bit/s
   axis: 0                      # axis number in the low 4 bits of every frame ID
+  timing_uncertainty: 0.001    # s, how well the host knows when a command takes effect (latency jitter
+                               # of host + bus; the energy monitor and the momentum check allow for it)

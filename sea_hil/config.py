@@ -236,6 +236,9 @@ class BusConfig:
     channel: str = param(doc="python-can channel, e.g. can0, vcan0, ws://127.0.0.1:54701/")
     bitrate: int = param(unit="bit/s", ge=10_000, le=1_000_000, doc="classic CAN bit rate")
     axis: int = param(ge=0, le=15, doc="axis number carried in the low bits of every frame ID")
+    timing_uncertainty: float = param(
+        unit="s", ge=0.0, le=0.1,
+        doc="how well the moment a new command takes effect at the amplifier is known (latency jitter)")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -334,9 +337,6 @@ class MonitorConfig:
 
     window: float = param(unit="s", gt=0.0, le=60.0, doc="sliding window of the classifier")
     tolerance: float = param(unit="J", ge=0.0, le=10.0, doc="energy below which the balance counts as equal")
-    timing_uncertainty: float = param(
-        unit="s", ge=0.0, le=0.1,
-        doc="how uncertain the moment a new command takes effect is (bus and host latency)")
     relative_tolerance: float = param(unit="-", ge=0.0, le=1.0,
                                       doc="added tolerance per J exchanged through the ports in the window")
 

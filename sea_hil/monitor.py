@@ -16,7 +16,7 @@ Classifier (eq. 2) over a sliding window of ``monitor.window`` seconds, toleranc
 the energy that passed through both ports in the window: the work sums are exact for the
 zero-order-held torque but the current loop's lag and the encoders' quantisation make an error
 that grows with the energy exchanged (about 2 % of it on this rig in a hard braking transient),
-plus, per period, ``|torque step| |theta_dot| monitor.timing_uncertainty``: the work of a
+plus, per period, ``|torque step| |theta_dot| rig.bus.timing_uncertainty``: the work of a
 command step is off by that much when the moment it took effect is known only that well (a real
 bus, a remote transport).
 The balance ``b = V(t1) - V(t0) - int (P_con - P_act) dt`` uses a
@@ -66,7 +66,7 @@ class EnergyMonitor:
         self._h = rig.period
         self.tol = monitor.tolerance
         self.rel_tol = monitor.relative_tolerance
-        self.timing = monitor.timing_uncertainty
+        self.timing = rig.bus.timing_uncertainty
         self._n = max(1, round(monitor.window / self._h))
         size = self._n + 1
         self._ring_v = [0.0] * size  # midpoint storage per period

@@ -14,10 +14,12 @@ bound, one of the encoders is stuck or wrong (a stuck motor encoder shows no mot
 torque; a stuck load encoder gives a spring torque the flywheel does not feel), or the amplifier
 does not apply the commanded torque.  The check needs no model of the load or of the hand.
 
-Bound: ``2 B r / dt + tolerance + relative * int |tau_m - tau| dt + int (coulomb + viscous |v|) dt``:
-the first term is the motor encoder's quantisation (resolution r rad; each mean speed is off by
-less than r / dt, so their difference by less than 2 r / dt -- it grows with the control rate),
-the relative part covers the uncertainty of Kt and B, the tolerance the rest.
+Bound: ``2 B r / dt + tolerance + relative * int |tau_m - tau| dt + int (coulomb + viscous |v|) dt
++ sum |tau_m step| delta``: the first term is the motor encoder's quantisation (resolution r rad;
+each mean speed is off by less than r / dt, so their difference by less than 2 r / dt -- it grows
+with the control rate), the relative part covers the uncertainty of Kt and B, the last one the
+uncertainty delta of when each new command took effect (``rig.bus.timing_uncertainty``), the
+tolerance the rest.
 """
 
 from __future__ import annotations
@@ -27,11 +29,13 @@ class MomentumCheck:
     """Sliding-window momentum residual of the flywheel (Nm s)."""
 
     __slots__ = ("B", "_coulomb", "_dt", "_h", "_head", "_last_t", "_last_theta", "_n", "_quant", "_rel",
-                 "_tau", "_tol", "_u", "_v", "_viscous", "bound", "count", "residual")
+                 "_tau", "_timing", "_tol", "_u", "_v", "_viscous", "bound", "count", "residual")
 
     def __init__(self, motor_inertia: float, period: float, window: float, tolerance: float,
-                 relative: float, coulomb: float, viscous: float, resolution: float) -> None:
+                 relative: float, coulomb: float, viscous: float, resolution: float,
+                 timing_uncertainty: float = 0.0) -> None:
         """Rig constants in SI; ``resolution`` is the flywheel angle of one motor count (rad)."""
+        self._timing = timing_uncertainty
         self.B = motor_inertia
         self._quant = 2.0 * motor_inertia * resolution  # Nm s^2 (divided by dt)
         self._h = period
@@ -80,6 +84,7 @@ class MomentumCheck:
         # from the middle of the oldest period to the middle of the newest one
         impulse = 0.5 * (dts[oldest] * us[oldest] + dts[newest] * us[newest])
         net = 0.0
+        steps = 0.0
         span = 0.0
         v_max = 0.0
         idx = oldest
@@ -93,11 +98,13 @@ class MomentumCheck:
                 impulse -= w * taus[idx]
                 net += w * abs(us[idx] - taus[idx])
                 span += w
+            if step > 0:
+                steps += abs(us[idx] - us[(idx - 1) % size])
             if abs(self._v[idx]) > v_max:
                 v_max = abs(self._v[idx])
             idx = nxt
         self.residual = self.B * (self._v[newest] - self._v[oldest]) - impulse
         dt_min = min(dts[oldest], dts[newest])
-        self.bound = (self._quant / dt_min + self._tol + self._rel * net
+        self.bound = (self._quant / dt_min + self._tol + self._rel * net + steps * self._timing
                       + span * (self._coulomb + self._viscous * v_max))
         return abs(self.residual) > self.bound

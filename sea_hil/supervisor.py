@@ -159,7 +159,7 @@ class Supervisor:
         self.momentum = MomentumCheck(
             config.rig.plant.motor_inertia, self.period, sup.model_check_window, sup.model_check_tolerance,
             sup.model_check_relative, friction.motor_coulomb, friction.motor_viscous,
-            EncoderScale.from_rig(config.rig).rad_per_motor_count)
+            EncoderScale.from_rig(config.rig).rad_per_motor_count, config.rig.bus.timing_uncertainty)
         self.state = State.INIT
         self.reason = Reason.NONE
         self.text = ""

@@ -52,14 +52,16 @@ LOCALHOST = "127.0.0.1"
 #: treat as a fault. These tests are about processes, buses and threads working end to end; the
 #: timing watchdogs themselves are tested exactly in lockstep (test_driver.py) and the stall
 #: watchdog with its shipped 15 ms (test_realtime.py).
-REALTIME_OVERRIDES = ("supervisor.max_missed_samples=10", "rig.amplifier.command_timeout=0.1")
+REALTIME_OVERRIDES = ("supervisor.max_missed_samples=10", "supervisor.max_consecutive_overruns=20",
+                      "rig.amplifier.command_timeout=0.1")
 #: For the driver *process* (the rig process keeps its shipped 20 ms command timeout, which the
 #: kill -9 test measures): feedback over python-can-remote's websocket and a 50 ms stall timeout;
-#: and the passivity monitor told how uncertain the moment a command takes effect is over that
+#: and the energy monitor and momentum check told how uncertain the moment a command takes effect is over that
 #: websocket (up to a period, not the 1 ms of a CAN bus), so it judges the energy balance with the
 #: transport's real timing instead of reporting its latency as active behaviour.
 CROSSPROCESS_OVERRIDES = ("supervisor.max_missed_samples=10", "supervisor.stall_timeout_periods=10",
-                          "controller.monitor.timing_uncertainty=0.005")
+                          "supervisor.max_consecutive_overruns=20",
+                          "rig.bus.timing_uncertainty=0.005")
 
 
 def free_port() -> int:

@@ -27,6 +27,12 @@ pytestmark = [pytest.mark.slow, pytest.mark.realtime]
 SCHEDULING_ALLOWANCE = 0.100  # s
 
 
+#: For the runs that must simply complete: the host configures the amplifier's command watchdog to
+#: 100 ms instead of 20 ms, so a 20-50 ms hiccup of this shared VM (docs/performance.md: even
+#: cyclictest sees them) is not a fault. The kill -9 test's first driver keeps the shipped 20 ms:
+#: that is the watchdog it measures.
+TOLERANT_AMPLIFIER = ("--set", "rig.amplifier.command_timeout=0.1")
+
 def remote_bus_arg(url: str) -> str:
     return f"remote:{url}"
 
@@ -66,7 +72,7 @@ def test_sigkill_of_the_driver_midrun_makes_the_amplifier_cut_torque_within_its_
     assert observer.error is None, observer.error
 
     # A new host process brings the still-faulted rig back: FaultReset, Configure, a normal run.
-    restarted = crossprocess.start_driver(bus, "--duration", "1")
+    restarted = crossprocess.start_driver(bus, "--duration", "1", *TOLERANT_AMPLIFIER)
     try:
         rc = restarted.wait(timeout=60.0)
     except subprocess.TimeoutExpired:
@@ -78,7 +84,7 @@ def test_clean_cross_process_run_ends_normally(remote_server, observers, crosspr
     observer = observers(interface="remote", channel=remote_server)
     bus = remote_bus_arg(remote_server)
     crossprocess.start_sim(bus, observer)
-    driver = crossprocess.start_driver(bus, "--duration", "2")
+    driver = crossprocess.start_driver(bus, "--duration", "2", *TOLERANT_AMPLIFIER)
     try:
         rc = driver.wait(timeout=60.0)
     except subprocess.TimeoutExpired:

@@ -15,7 +15,9 @@ from pathlib import Path
 import can
 import can.interfaces.virtual
 import pytest
+from conftest import REALTIME_OVERRIDES
 
+from sea_hil.config import load_config
 from sea_hil.controller import SafetyController
 from sea_hil.logtools.reader import LOG_TIME, Log
 from sea_hil.protocol import AmpCommand, Codec, Received
@@ -37,8 +39,10 @@ def _percentiles_us(stats: dict[str, float]) -> str:
     return "  ".join(f"{k} {v * 1e6:.0f} us" for k, v in stats.items())
 
 
-def test_realtime_smoke_completes_and_records_timing(tmp_path: Path, record_property, realtime_config):
-    config = realtime_config  # see conftest.REALTIME_OVERRIDES
+def test_realtime_smoke_completes_and_records_timing(tmp_path: Path, record_property):
+    # conftest.REALTIME_OVERRIDES, and a 100 ms stall timeout: the smoke test is about completing
+    # (the stall watchdog's own test below keeps the shipped 15 ms)
+    config = load_config(overrides=[*REALTIME_OVERRIDES, "supervisor.stall_timeout_periods=20"])
     result = run_session(config, load_scenario("paper-pull-release"),
                          RunOptions(duration=DURATION, lockstep=False, log_path=tmp_path / "rt.mcap"))
     s = result.summary
