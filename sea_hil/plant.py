@@ -103,6 +103,18 @@ def max_contact_damping(rig: RigConfig, step: float | None = None) -> float:
     return rig.plant.load_inertia * CONTACT_STEP_LIMIT / h
 
 
+def zero_order_hold(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact discretisation of x' = A x + B u with u held over h: [[Phi, Gamma], [0, I]] =
+    expm([[A, B], [0, 0]] h). ``B`` may be a matrix (n x m) or a vector (n)."""
+    B2 = B.reshape(B.shape[0], -1)
+    n, m = B2.shape
+    aug = np.zeros((n + m, n + m))
+    aug[:n, :n] = A * h
+    aug[:n, n:] = B2 * h
+    e = scipy.linalg.expm(aug)
+    return e[:n, :n], e[:n, n:].reshape(B.shape)
+
+
 class Plant:
     """Eqs. (3)-(4) with friction, current lag and saturation; exact-ZOH integration.
 
@@ -129,14 +141,16 @@ class Plant:
         self.motor_coulomb = f.motor_coulomb
         self.load_coulomb = f.load_coulomb
         self.coulomb_velocity = f.coulomb_velocity
-        self._A, self._Bu = self._continuous(f.motor_viscous, f.load_viscous)
+        self._A, self._Bu = self.continuous(f.motor_viscous, f.load_viscous)
         self._phi, self._gam = self._discretise(self.h)
         self._partial: dict[float, tuple[list[list[float]], list[list[float]]]] = {}
 
     # -- model
 
-    def _continuous(self, b_m: float, b_l: float) -> tuple[np.ndarray, np.ndarray]:
-        """x' = A x + Bu u, u = [i_cmd (A), tau_nl_motor (Nm), tau_nl_load (Nm)]."""
+    def continuous(self, b_m: float, b_l: float) -> tuple[np.ndarray, np.ndarray]:
+        """The linear part, x' = A x + Bu u with x = [theta, theta_dot, q, q_dot, i] and
+        u = [i_cmd (A), tau_nl_motor (Nm), tau_nl_load (Nm)], for viscous friction b_m, b_l (Nm s/rad).
+        Also the model of the stability check (:mod:`sea_hil.stability`), frictionless."""
         k, B, M, c = self.k, self.B, self.M, self.torque_per_amp
         A = np.zeros((5, 5))
         Bu = np.zeros((5, 3))
@@ -155,13 +169,9 @@ class Plant:
         return A, Bu
 
     def _discretise(self, h: float) -> tuple[list[list[float]], list[list[float]]]:
-        """Exact ZOH: [[Phi, Gamma], [0, I]] = expm([[A, Bu], [0, 0]] h)."""
-        n, m = self._Bu.shape
-        aug = np.zeros((n + m, n + m))
-        aug[:n, :n] = self._A * h
-        aug[:n, n:] = self._Bu * h
-        e = scipy.linalg.expm(aug)
-        return e[:n, :n].tolist(), e[:n, n:].tolist()
+        """Exact ZOH over one sub-step h, as plain lists for the sub-step loop."""
+        phi, gamma = zero_order_hold(self._A, self._Bu, h)
+        return phi.tolist(), gamma.tolist()
 
     def saturate(self, current_command: float, limit: float | None = None) -> float:
         """The command clamped to the amplifier's saturation (and an optional lower limit), A."""

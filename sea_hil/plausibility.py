@@ -15,11 +15,11 @@ torque; a stuck load encoder gives a spring torque the flywheel does not feel), 
 does not apply the commanded torque.  The check needs no model of the load or of the hand.
 
 Bound: ``2 B r / dt + tolerance + relative * int |tau_m - tau| dt + int (coulomb + viscous |v|) dt
-+ sum |tau_m step| delta``: the first term is the motor encoder's quantisation (resolution r rad;
-each mean speed is off by less than r / dt, so their difference by less than 2 r / dt -- it grows
-with the control rate), the relative part covers the uncertainty of Kt and B, the last one the
-uncertainty delta of when each new command took effect (``rig.bus.timing_uncertainty``), the
-tolerance the rest.
++ sum |tau_m step| delta + 2 B |v|max delta / dt``: the first term is the motor encoder's
+quantisation (resolution r rad; each mean speed is off by less than r / dt, so their difference by
+less than 2 r / dt -- it grows with the control rate), the relative part covers the uncertainty of
+Kt and B, the last two the uncertainty delta (``rig.bus.timing_uncertainty``) of when each new
+command took effect and of when each sample was taken, the tolerance the rest.
 """
 
 from __future__ import annotations
@@ -106,5 +106,6 @@ class MomentumCheck:
         self.residual = self.B * (self._v[newest] - self._v[oldest]) - impulse
         dt_min = min(dts[oldest], dts[newest])
         self.bound = (self._quant / dt_min + self._tol + self._rel * net + steps * self._timing
+                      + 2.0 * self.B * v_max * self._timing / dt_min
                       + span * (self._coulomb + self._viscous * v_max))
         return abs(self.residual) > self.bound

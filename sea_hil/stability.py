@@ -42,11 +42,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
 from sea_hil.config import Config, ConfigError, SafetyMode, TorqueLaw
 from sea_hil.estimator import StateEstimator, velocity_delay
 from sea_hil.impedance import max_modulated_damping, nominal_damping
+from sea_hil.plant import Plant, zero_order_hold
 from sea_hil.torque_control import TorqueController
 
 #: |lambda| allowed above 1 for rendered modes of a free load (K = 0): eigenvalue round-off
@@ -113,36 +113,15 @@ class StabilityReport:
 
 
 def _plant_matrices(config: Config) -> tuple[np.ndarray, np.ndarray, list[str]]:
-    """Continuous (A, b, groups) of eqs. (3)-(4) + current lag; input = commanded current (A)."""
-    plant = config.rig.plant
-    amp = config.rig.amplifier
-    k, B, M = plant.spring_stiffness, plant.motor_inertia, plant.load_inertia
-    gain = plant.belt_ratio * amp.torque_constant  # Nm at the flywheel per A
-    T = amp.current_time_constant
-    n = 5 if T > 0.0 else 4
-    A = np.zeros((n, n))
-    b = np.zeros(n)
-    A[0, 1] = 1.0
-    A[1, 0], A[1, 2] = -k / B, k / B
-    A[2, 3] = 1.0
-    A[3, 0], A[3, 2] = k / M, -k / M
-    if T > 0.0:
-        A[1, 4] = gain / B
-        A[4, 4] = -1.0 / T
-        b[4] = 1.0 / T
-    else:
-        b[1] = gain / B
+    """Continuous (A, b, groups) of eqs. (3)-(4) + current lag; input = commanded current (A).
+
+    The plant's own linear model (:meth:`sea_hil.plant.Plant.continuous`), frictionless; without a
+    current lag the current state is dropped (the command drives the torque directly).
+    """
+    A, Bu = Plant(config.rig, config.rig.period).continuous(0.0, 0.0)
+    n = 5 if config.rig.amplifier.current_time_constant > 0.0 else 4
     groups = ["motor", "motor", "load", "load", "current loop"][:n]
-    return A, b, groups
-
-
-def _zoh(A: np.ndarray, b: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
-    n = A.shape[0]
-    aug = np.zeros((n + 1, n + 1))
-    aug[:n, :n] = A
-    aug[:n, n] = b
-    phi = scipy.linalg.expm(aug * h)
-    return phi[:n, :n], phi[:n, n]
+    return A[:n, :n], Bu[:n, 0], groups
 
 
 def _estimator_maps(config: Config) -> tuple[np.ndarray, np.ndarray]:
@@ -191,7 +170,7 @@ def closed_loop(config: Config, K: float, D: float) -> tuple[np.ndarray, list[st
     """Closed-loop transition matrix over one period at fixed (K, D), and each state's group."""
     h = config.rig.period
     A, b, groups = _plant_matrices(config)
-    Ad, bd = _zoh(A, b, h)
+    Ad, bd = zero_order_hold(A, b, h)
     Fe, Fy = _estimator_maps(config)
     nx, ne = Ad.shape[0], Fe.shape[0]
     g = _law_row(config, K, D, ne)
