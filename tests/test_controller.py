@@ -11,7 +11,7 @@ def test_step_record_and_stop():
     out = ctrl.step(Sample(0.0, 0, 0))
     assert out.mode == "passive" and out.current == 0.0 and not out.bridged
     out = ctrl.step(Sample(0.005, 0, 200), stop=True)  # load at +0.63 rad
-    assert (out.K, out.D, out.mode) == (0.0, 0.04, "stop")
+    assert (out.K, out.D, out.mode) == (0.0, load_config().supervisor.category1_damping, "stop")
     out = ctrl.step(Sample(0.01, 0, 200, valid=False))
     assert out.bridged
 

@@ -5,7 +5,7 @@ import math
 import pytest
 
 from sea_hil.config import load_config
-from sea_hil.estimator import StateEstimator, smoothing_factor, velocity_delay
+from sea_hil.estimator import StateEstimator, velocity_delay
 
 CFG = load_config()
 
@@ -15,19 +15,29 @@ def test_counts_to_angles_and_torque():
     est.update_counts(7500, 1000)  # one flywheel turn (2000 * 3.75), half a load turn
     assert est.theta == pytest.approx(2 * math.pi)
     assert est.q == pytest.approx(math.pi)
-    assert est.tau == pytest.approx(0.551 * math.pi)
+    assert est.tau == pytest.approx(CFG.rig.plant.spring_stiffness * math.pi)
 
 
-def test_ramp_velocity_converges_and_lags_by_stated_delay():
+def test_ramp_velocity_converges_without_error():
     h = CFG.rig.period
     est = StateEstimator(CFG.rig, CFG.controller.estimator, False)
     v = 2.0
     for n in range(200):
         est.update(0.0, v * n * h)
     assert est.q_dot == pytest.approx(v, rel=1e-9)
-    a = smoothing_factor(CFG.controller.estimator.velocity_cutoff, h)
-    delay = velocity_delay(CFG.controller.estimator.velocity_cutoff, h)
-    assert delay == pytest.approx(h / 2 + h * (1 - a) / a)
+
+
+def test_velocity_lags_a_constant_acceleration_by_the_stated_delay():
+    """Under q = a t^2 / 2 the estimate settles at a (t - delay): the delay check-config states."""
+    h = CFG.rig.period
+    est = StateEstimator(CFG.rig, CFG.controller.estimator, False)
+    acc = 3.0  # rad/s^2
+    n_end = 400
+    for n in range(n_end + 1):
+        est.update(0.0, 0.5 * acc * (n * h) ** 2)
+    measured_delay = n_end * h - est.q_dot / acc
+    assert measured_delay == pytest.approx(velocity_delay(CFG.controller.estimator.velocity_cutoff, h),
+                                           rel=1e-6)
 
 
 def test_bridging_extrapolates():

@@ -76,8 +76,9 @@ def test_modes():
     assert off[:2] == (K_NOM, pytest.approx(nominal_damping(K_NOM, M, 1.0)))
     diss = _law("controller.safety.energy_max=0", "controller.safety.power_max=0")
     K, D, _, _, _, mode = diss.gains(1.0, 1.0, False)
-    assert (K, D, mode) == (0.0, 0.04, "dissipative")
-    assert _law().gains(1.0, 1.0, True)[:2] == (0.0, 0.04)
+    cfg = load_config()
+    assert (K, D, mode) == (0.0, cfg.controller.safety.dissipative_damping, "dissipative")
+    assert _law().gains(1.0, 1.0, True)[:2] == (0.0, cfg.supervisor.category1_damping)
     assert _law().gains(3.0, 0.0, False)[5] == "passive"
 
 

@@ -6,7 +6,7 @@ from sea_hil.config import load_config
 from sea_hil.monitor import ACTIVE, CONSERVATIVE, DISSIPATIVE, EnergyMonitor, storage
 
 CFG = load_config()
-B, k, h = 1.02e-3, 0.551, CFG.rig.period
+B, k, h = CFG.rig.plant.motor_inertia, CFG.rig.plant.spring_stiffness, CFG.rig.period
 
 
 def _run(theta_of, q_of, tau_m_of, n=400):

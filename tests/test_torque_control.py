@@ -6,7 +6,8 @@ from sea_hil.config import load_config
 from sea_hil.torque_control import TorqueController
 
 CFG = load_config()
-k, B, M = 0.551, 1.02e-3, 1.37e-3
+P = CFG.rig.plant
+k, B, M = P.spring_stiffness, P.motor_inertia, P.load_inertia
 
 
 def test_eq9():
@@ -40,8 +41,9 @@ def test_eq11_hand_value():
 
 def test_current_and_clamp():
     tc = TorqueController(CFG.rig, CFG.controller)
-    per_amp = 3.75 * 0.0302
+    per_amp = P.belt_ratio * CFG.rig.amplifier.torque_constant  # Nm at the flywheel per A
+    limit = CFG.rig.amplifier.current_limit
     assert tc.current(0.1) == (pytest.approx(0.1 / per_amp), 0.1, False)
     i, tau_m, sat = tc.current(5.0)
-    assert (i, sat) == (10.0, True) and tau_m == pytest.approx(10.0 * per_amp)
-    assert tc.current(-5.0)[0] == -10.0
+    assert (i, sat) == (limit, True) and tau_m == pytest.approx(limit * per_amp)
+    assert tc.current(-5.0)[0] == -limit
