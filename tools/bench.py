@@ -63,8 +63,17 @@ VARIANTS = (
 #: (stall 15 ms, 10 ms of bridged feedback, 25 ms of overruns)
 WATCHDOGS_200HZ = ("supervisor.stall_timeout_periods=15", "supervisor.max_missed_samples=10",
                    "supervisor.max_consecutive_overruns=25")
+#: measurement only (a virtual rig, nothing moves): timing watchdogs out of the way, so the loop's
+#: timing is measured over the full 30 s even where the shipped watchdogs would stop the run
+MEASURE_ONLY = ("supervisor.stall_timeout_periods=100", "supervisor.max_missed_samples=100",
+                "supervisor.max_consecutive_overruns=10000", "rig.amplifier.command_timeout=1.0",
+                "supervisor.stop_active_behaviour=false")
 EXTRA_1K = (Variant("200 Hz watchdog times, full log", log=True, overrides=WATCHDOGS_200HZ),
-            Variant("200 Hz watchdog times, no log", log=False, overrides=WATCHDOGS_200HZ))
+            Variant("200 Hz watchdog times, no log", log=False, overrides=WATCHDOGS_200HZ),
+            Variant("timing watchdogs relaxed (measurement only), full log", log=True,
+                    overrides=MEASURE_ONLY),
+            Variant("timing watchdogs relaxed (measurement only), no log", log=False,
+                    overrides=MEASURE_ONLY))
 
 
 @dataclass
