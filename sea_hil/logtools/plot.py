@@ -38,9 +38,11 @@ def _series(log: Log, topic: str, t0: int) -> tuple[np.ndarray, dict[str, np.nda
 
 
 def _limit(log: Log, energy: dict[str, np.ndarray], field: str, meta_key: str) -> float | None:
+    """The limit in force: from /safety/energy (null there = no modulation, no line), else from
+    the run's metadata (logs that do not carry it per cycle)."""
     values = energy.get(field)
-    if values is not None and np.isfinite(values).any():
-        return float(np.nanmax(values))
+    if values is not None and values.size:
+        return float(np.nanmax(values)) if np.isfinite(values).any() else None
     for data in log.metadata.values():
         for key in (meta_key, field):
             if key in data:
@@ -70,6 +72,15 @@ def _transitions(log: Log, t0: int) -> list[tuple[float, str]]:
             last = r.get("state")
             out.append(((r[LOG_TIME] - t0) / 1e9, str(last)))
     return out
+
+
+def _finish(axes: list[Any], transitions: list[tuple[float, str]]) -> None:
+    """Grid, legend and the supervisor's transitions on every axis of a figure."""
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        if ax.lines:
+            ax.legend(loc="upper right", fontsize=8)
+    _mark(axes, transitions)
 
 
 def _mark(axes: list[Any], transitions: list[tuple[float, str]]) -> None:
@@ -138,11 +149,7 @@ def plot_log(path: Path | str, out_dir: Path | str) -> list[Path]:
     _plot(a2, tt, truth, "tau_ext", "τ_ext (true)", lw=0.8, alpha=0.7)
     a2.set_ylabel("torque [Nm]")
     a2.set_xlabel("time [s]")
-    for ax in (a1, a2):
-        ax.grid(True, alpha=0.3)
-        if ax.lines:
-            ax.legend(loc="upper right", fontsize=8)
-    _mark([a1, a2], trans)
+    _finish([a1, a2], trans)
     save(fig, "positions_torques")
 
     # energy and power (Figs. 7, 9)
@@ -159,11 +166,7 @@ def plot_log(path: Path | str, out_dir: Path | str) -> list[Path]:
         b2.axhline(p_max, color="r", ls="--", lw=1.0, label=f"P_max = {p_max:g} W")
     b2.set_ylabel("power [W]")
     b2.set_xlabel("time [s]")
-    for ax in (b1, b2):
-        ax.grid(True, alpha=0.3)
-        if ax.lines:
-            ax.legend(loc="upper right", fontsize=8)
-    _mark([b1, b2], trans)
+    _finish([b1, b2], trans)
     save(fig, "energy_power")
 
     # impedance parameters (Fig. 10)
@@ -175,11 +178,7 @@ def plot_log(path: Path | str, out_dir: Path | str) -> list[Path]:
     _plot(c2, ti, imp, "D_bar", "D̄", ls="--")
     c2.set_ylabel("damping [Nm s/rad]")
     c2.set_xlabel("time [s]")
-    for ax in (c1, c2):
-        ax.grid(True, alpha=0.3)
-        if ax.lines:
-            ax.legend(loc="upper right", fontsize=8)
-    _mark([c1, c2], trans)
+    _finish([c1, c2], trans)
     save(fig, "impedance")
     return written
 
