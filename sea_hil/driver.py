@@ -530,7 +530,7 @@ class Driver:
             # Hold (zero current, enabled) so the amplifier's command watchdog restarts here: the
             # first cycle's command follows within ~1.5 periods, not bring-up + set-up + a period.
             self.send(AmpCommand(current=0.0, enable=True, sync_echo=self._cycle))
-        peaks = {"E_p": 0.0, "P_act": 0.0, "tau": 0.0, "current": 0.0}
+        peak_e = peak_p = peak_tau = peak_i = 0.0
         decision = Decision(self.supervisor.state, self.supervisor.reason, self.supervisor.text, None,
                             True, False, False)
         t_start = self.clock.now() + period
@@ -592,10 +592,15 @@ class Driver:
                 compute.append(compute_s)
                 summary.overruns += overrun
                 summary.missed_feedback += fb is None
-                for key, value in (("E_p", output.E_p), ("P_act", output.P_act),
-                                   ("tau", abs(output.tau)), ("current", abs(output.current))):
-                    if value > peaks[key]:
-                        peaks[key] = value
+                # running peaks, without building anything per cycle
+                if output.E_p > peak_e:
+                    peak_e = output.E_p
+                if output.P_act > peak_p:
+                    peak_p = output.P_act
+                if abs(output.tau) > peak_tau:
+                    peak_tau = abs(output.tau)
+                if abs(output.current) > peak_i:
+                    peak_i = abs(output.current)
                 self.last_output = output
                 if self.logger is not None:
                     now_ns = self._now_ns()
@@ -635,7 +640,7 @@ class Driver:
         summary.rejected_frames = dict(self.rejected_frames)
         summary.lateness = percentiles(lateness)
         summary.compute = percentiles(compute)
-        summary.peaks = peaks
+        summary.peaks = {"E_p": peak_e, "P_act": peak_p, "tau": peak_tau, "current": peak_i}
         summary.transitions = [(t, s.value, r.name, txt) for t, s, r, txt in self.supervisor.transitions]
         return summary
 

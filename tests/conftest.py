@@ -34,6 +34,7 @@ from sea_hil.protocol import (
     AmpStatus,
     Codec,
     Emergency,
+    EncoderFeedback,
     Endpoint,
     Heartbeat,
     Node,
@@ -400,3 +401,21 @@ def crossprocess(processes: Processes) -> CrossProcess:
 def realtime_config():
     """The shipped config with :data:`REALTIME_OVERRIDES` (for in-process wall-clock runs)."""
     return load_config(overrides=REALTIME_OVERRIDES)
+
+
+def feedback_echoes(bus: can.BusABC, endpoint: Endpoint, want: int, keep_going: Callable[[], bool],
+                    poll: float = 0.1) -> set[int]:
+    """Send Syncs on ``bus`` until ``want`` distinct EncoderFeedback SyncEchoes came back or
+    ``keep_going()`` is False; return the echoes (a host's minimal "is the rig answering" loop)."""
+    got: set[int] = set()
+    k = 0
+    while len(got) < want and keep_going():
+        bus.send(endpoint.make(Sync(k)))
+        k += 1
+        m = bus.recv(timeout=poll)
+        while m is not None:
+            r = endpoint.codec.decode(m)
+            if isinstance(r, Received) and isinstance(r.payload, EncoderFeedback):
+                got.add(r.payload.sync_echo)
+            m = bus.recv(timeout=0)
+    return got

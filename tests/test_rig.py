@@ -7,6 +7,7 @@ import math
 
 import can
 import pytest
+from conftest import feedback_echoes
 
 from sea_hil.config import load_config
 from sea_hil.protocol import (
@@ -502,18 +503,8 @@ def test_real_time_mode_answers_syncs():
     ep = Endpoint(Codec(cfg.rig.bus.axis))
     rig.start()
     try:
-        got = set()
         deadline = time.monotonic() + 5.0
-        k = 0
-        while len(got) < 3 and time.monotonic() < deadline:
-            host_bus.send(ep.make(Sync(k)))
-            k += 1
-            m = host_bus.recv(timeout=0.2)
-            while m is not None:
-                r = ep.codec.decode(m)
-                if isinstance(r, Received) and isinstance(r.payload, EncoderFeedback):
-                    got.add(r.payload.sync_echo)
-                m = host_bus.recv(timeout=0)
+        got = feedback_echoes(host_bus, ep, 3, lambda: time.monotonic() < deadline, poll=0.2)
         assert len(got) >= 3
     finally:
         rig.stop()

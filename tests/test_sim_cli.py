@@ -7,9 +7,10 @@ import threading
 import time
 
 import can
+from conftest import feedback_echoes
 
 from sea_hil.config import load_config
-from sea_hil.protocol import Codec, EncoderFeedback, Endpoint, Received, Sync
+from sea_hil.protocol import Codec, Endpoint
 from sea_hil.sim_cli import configure_parser, run
 
 
@@ -22,21 +23,10 @@ def _args(*argv: str) -> argparse.Namespace:
 def _drive(channel: str, done: threading.Event) -> set[int]:
     ep = Endpoint(Codec(load_config().rig.bus.axis))
     bus = can.Bus(interface="virtual", channel=channel)
-    got: set[int] = set()
     try:
-        k = 0
-        while not done.is_set() and len(got) < 5:
-            bus.send(ep.make(Sync(k)))
-            k += 1
-            m = bus.recv(timeout=0.1)
-            while m is not None:
-                r = ep.codec.decode(m)
-                if isinstance(r, Received) and isinstance(r.payload, EncoderFeedback):
-                    got.add(r.payload.sync_echo)
-                m = bus.recv(timeout=0)
+        return feedback_echoes(bus, ep, 5, lambda: not done.is_set())
     finally:
         bus.shutdown()
-    return got
 
 
 def _run_sim(*extra: str) -> tuple[int, set[int]]:
