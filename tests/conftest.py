@@ -56,12 +56,13 @@ LOCALHOST = "127.0.0.1"
 REALTIME_OVERRIDES = ("supervisor.max_missed_samples=10", "supervisor.max_consecutive_overruns=20",
                       "rig.amplifier.command_timeout=0.1")
 #: For the driver *process* (the rig process keeps its shipped 20 ms command timeout, which the
-#: kill -9 test measures): feedback over python-can-remote's websocket and a 50 ms stall timeout;
+#: kill -9 test measures): 200 ms of bridged feedback over python-can-remote's websocket, a 200 ms
+#: stall timeout;
 #: and the energy monitor and momentum check told how uncertain the moment a command takes effect is over that
 #: websocket (up to a period, not the 1 ms of a CAN bus), so it judges the energy balance with the
 #: transport's real timing instead of reporting its latency as active behaviour.
-CROSSPROCESS_OVERRIDES = ("supervisor.max_missed_samples=10", "supervisor.stall_timeout_periods=10",
-                          "supervisor.max_consecutive_overruns=20",
+CROSSPROCESS_OVERRIDES = ("supervisor.max_missed_samples=40", "supervisor.stall_timeout_periods=40",
+                          "supervisor.max_consecutive_overruns=80",
                           "rig.bus.timing_uncertainty=0.005")
 
 

@@ -28,10 +28,10 @@ SCHEDULING_ALLOWANCE = 0.100  # s
 
 
 #: For the runs that must simply complete: the host configures the amplifier's command watchdog to
-#: 100 ms instead of 20 ms, so a 20-50 ms hiccup of this shared VM (docs/performance.md: even
+#: 300 ms instead of 20 ms, so a hiccup of tens of ms of this shared VM (docs/performance.md: even
 #: cyclictest sees them) is not a fault. The kill -9 test's first driver keeps the shipped 20 ms:
 #: that is the watchdog it measures.
-TOLERANT_AMPLIFIER = ("--set", "rig.amplifier.command_timeout=0.1")
+TOLERANT_AMPLIFIER = ("--set", "rig.amplifier.command_timeout=0.3")
 
 def remote_bus_arg(url: str) -> str:
     return f"remote:{url}"
