@@ -26,6 +26,8 @@ class RealTimeClock:
     def __init__(self, spin: float = 2e-4) -> None:
         self.spin = spin
         self.now: Callable[[], float] = time.monotonic
+        #: stopwatch for compute times, s
+        self.perf: Callable[[], float] = time.perf_counter
 
     def sleep_until(self, t: float) -> None:
         remaining = t - time.monotonic()
@@ -33,6 +35,8 @@ class RealTimeClock:
             time.sleep(remaining - self.spin)
         while time.monotonic() < t:
             time.sleep(0)
+
+    epoch_ns = 0  # frame timestamps (can.Message.timestamp) are already on the Unix time line
 
     def wall_ns(self) -> int:
         """Host time for log records, ns since the epoch."""
@@ -43,13 +47,20 @@ class LockstepClock:
     """Simulated time: ``sleep_until`` jumps there and runs the ``on_advance`` hooks.
 
     The in-process virtual rig registers its ``pump`` so that it sees the new time
-    (heartbeats, watchdogs) whenever the host waits.
+    (heartbeats, watchdogs) whenever the host waits.  Log records are stamped
+    ``epoch_ns`` + simulated time (:meth:`wall_ns`): a lockstep log sits on the viewer's
+    time line where the run really started, and a fixed ``epoch_ns`` makes logs reproducible.
+    ``perf`` is the stopwatch for compute times (real CPU time by default; pass ``lambda: 0.0``
+    for a log that must not depend on the machine).
     """
 
     lockstep = True
 
-    def __init__(self, start: float = 0.0) -> None:
+    def __init__(self, start: float = 0.0, epoch_ns: int = 0,
+                 perf: Callable[[], float] = time.perf_counter) -> None:
         self._t = start
+        self.epoch_ns = int(epoch_ns)
+        self.perf = perf
         self.on_advance: list[Callable[[], object]] = []
 
     def now(self) -> float:
@@ -62,8 +73,8 @@ class LockstepClock:
             hook()
 
     def wall_ns(self) -> int:
-        """Log time in lockstep is simulated time, so logs are reproducible."""
-        return round(self._t * 1e9)
+        """Log time in ns since the Unix epoch: ``epoch_ns`` + simulated time."""
+        return self.epoch_ns + round(self._t * 1e9)
 
 
 @dataclass

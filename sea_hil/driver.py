@@ -78,8 +78,9 @@ class Logger(Protocol):
 class CycleTiming:
     """Timing of one cycle in s: ``scheduled`` is clock time, the rest relative to it.
 
-    ``compute`` is CPU time from feedback to command (perf_counter, real even in
-    lockstep); ``overrun`` means the command went out after the next cycle was due.
+    ``compute`` is CPU time from feedback to command (the clock's ``perf``: perf_counter, real
+    even in lockstep, except in a reproducible lockstep log, where it is 0); ``overrun`` means
+    the command went out after the next cycle was due.
     """
 
     cycle: int
@@ -573,11 +574,11 @@ class Driver:
                         arrival = self.clock.now() - scheduled
                     else:
                         st = r.payload
-                t_compute = time.perf_counter()
+                t_compute = self.clock.perf()
                 output, obs = self._step(t_sync - t_start, t_sync - self._t0, fb, st, decision, overrun)
                 decision = self.supervisor.step(obs)
                 self._command(decision, output)
-                compute_s = time.perf_counter() - t_compute
+                compute_s = self.clock.perf() - t_compute
                 t_sent = self.clock.now()
                 # When this command takes effect, as seen from this cycle's sample (the lockstep
                 # rig applies it from the start of the next period).

@@ -10,12 +10,19 @@ Queue policy.  The queue holds at most ``queue_size`` records.  When it is full 
 dropped (the producer never blocks), the call returns False and the drop is counted per topic.
 The writer thread reports drops as a WARNING on ``/log`` as soon as it sees them and the totals
 go into the ``sea-hil.log_stats`` metadata record at close, so ``sea-hil inspect`` can tell a
-gap in the log from a gap on the bus.
+gap in the log from a gap on the bus.  With ``backpressure`` (lockstep runs, which have no
+deadline to miss) the producer waits for room instead, so nothing is ever dropped.
 
 Crash safety.  The file is written as ``<name>.mcap.part``.  Every ``flush_interval`` seconds
-the writer thread closes the open chunk (zstd), flushes and fsyncs, so a crash loses at most
-about one interval.  :meth:`McapLogger.close` drains the queue, writes the summary and renames
-the file to ``<name>.mcap``.  ``sea-hil recover`` rebuilds a valid file from a ``.part``.
+-- of wall-clock time and of log time, whichever comes first, so that a lockstep run (faster
+than real time) loses no more simulated time than a real-time one -- the writer thread closes
+the open chunk (zstd), flushes and fsyncs, so a crash loses at most about one interval.
+:meth:`McapLogger.close` drains the queue, writes the summary and renames the file to
+``<name>.mcap``.  ``sea-hil recover`` rebuilds a valid file from a ``.part``.
+
+Time.  Log times are what the caller passes (ns since the Unix epoch; a lockstep run passes its
+wall-clock start + simulated time).  A given ``start_time_ns`` makes the file reproducible: the
+same records give the same bytes (no wall-clock reading in it, chunks closed on log time only).
 """
 
 from __future__ import annotations
@@ -41,6 +48,7 @@ import can
 import cantools
 
 from sea_hil import __version__, protocol
+from sea_hil.foxglove_rules import check_schema
 
 PART_SUFFIX = ".part"
 LEVELS: dict[str, int] = {"DEBUG": 1, "INFO": 2, "WARNING": 3, "ERROR": 4, "FATAL": 5}
@@ -53,15 +61,45 @@ TX_TOPIC = "/can/tx"
 DECODED_PREFIX = "/can/decoded/"
 
 # ------------------------------------------------------------------- schema helpers
+#
+# Every schema stays within what the Foxglove/Lichtblick viewer parses (sea_hil.foxglove_rules):
+# one scalar ``type`` per field, never a type list.  Non-finite numbers are written as null; the
+# fields where that can happen say "May be null" in their description.
 
-_NUM = {"type": ["number", "null"]}
-_INT = {"type": ["integer", "null"]}
-_BOOL = {"type": ["boolean", "null"]}
-_STR = {"type": ["string", "null"]}
+_NUM = {"type": "number"}
+_INT = {"type": "integer"}
+_BOOL = {"type": "boolean"}
+_STR = {"type": "string"}
 
 
-def _f(kind: dict[str, Any], description: str) -> dict[str, Any]:
-    return {**kind, "description": description}
+def _f(kind: dict[str, Any], description: str, null_when: str = "") -> dict[str, Any]:
+    """A property of ``kind`` (one JSON type); ``null_when`` says when it is written as null."""
+    text = f"{description}. May be null: {null_when}" if null_when else description
+    return {**kind, "description": text}
+
+
+def nullable(field: Mapping[str, Any]) -> bool:
+    """Whether a property's description declares that it may be null (see :func:`_f`)."""
+    return "May be null" in str(field.get("description", ""))
+
+
+def value_schema(schema: Mapping[str, Any]) -> dict[str, Any]:
+    """``schema`` as a JSON-Schema validator of message *values* should read it.
+
+    The written schemas have one type per field (what the viewer parses); a field whose
+    description says "May be null" also accepts null here.
+    """
+    out = dict(schema)
+    props = schema.get("properties")
+    if isinstance(props, Mapping):
+        new_props = {}
+        for name, field in props.items():
+            field = value_schema(field) if field.get("type") == "object" else dict(field)
+            if nullable(field) and isinstance(field.get("type"), str):
+                field["type"] = [field["type"], "null"]
+            new_props[name] = field
+        out["properties"] = new_props
+    return out
 
 
 def _object_schema(title: str, description: str, props: dict[str, dict[str, Any]],
@@ -92,10 +130,11 @@ class TopicSpec:
 
 
 _FRAME_PROPS: dict[str, dict[str, Any]] = {
-    "timestamp_ns": _f(_INT, "the frame's own timestamp (can.Message.timestamp) in ns"),
+    "timestamp_ns": _f(_INT, "the frame's own timestamp (can.Message.timestamp) in ns",
+                       "the interface gave the frame no timestamp"),
     "id": {"type": "integer", "minimum": 0, "description": "arbitration ID"},
     "id_hex": {"type": "string", "description": "arbitration ID as hex text, e.g. 0x180"},
-    "name": _f(_STR, "DBC message name, null if the ID is not in the DBC"),
+    "name": _f(_STR, "DBC message name", "the ID is not in the DBC"),
     "is_extended": {"type": "boolean"},
     "is_fd": {"type": "boolean"},
     "is_error": {"type": "boolean"},
@@ -156,16 +195,19 @@ TOPICS: dict[str, TopicSpec] = {
             "behaviour": _f(_STR, "observed behaviour after eq. (2)"),
             "balance": _f(_NUM, "V(t1) - V(t0) - supplied energy over the monitor window, J (> 0: active)"),
             "active": _f(_BOOL, "the monitor observes active behaviour"),
-            "energy_max": _f(_NUM, "E_p^max in force, J (null without modulation)"),
-            "power_max": _f(_NUM, "P_act^max in force, W (null without modulation)"),
+            "energy_max": _f(_NUM, "E_p^max in force, J", "no energy limit in force (modulation off)"),
+            "power_max": _f(_NUM, "P_act^max in force, W", "no power limit in force (modulation off)"),
         })),
     "/safety/supervisor": TopicSpec("sea_hil.Supervisor", _object_schema(
         "sea_hil.Supervisor", "supervisor state, on every change and at 1 Hz", {
             "t": _T,
             "state": _f(_STR, "supervisor state (INIT..SAFE)"),
-            "reason_code": {"type": ["string", "integer", "null"], "description": "reason code"},
+            "reason_code": _f(_INT, "reason code (sea_hil.supervisor.Reason)"),
+            "reason": _f(_STR, "reason name, e.g. END_OF_RUN"),
             "reason_text": _f(_STR, "why the supervisor is in this state"),
-            "stop_category": _f(_INT, "IEC 60204-1 stop category (0, 1) or null"),
+            "stop_category": _f(_INT, "IEC 60204-1 stop category (0 or 1) of the stop in progress",
+                                "no stop is in progress"),
+            "changed": _f(_BOOL, "this record is a state change (else the 1 Hz repeat)"),
         }), project=False),
     "/loop/timing": TopicSpec("sea_hil.LoopTiming", _object_schema(
         "sea_hil.LoopTiming", "control loop timing, one per cycle; times in s (float), "
@@ -173,7 +215,7 @@ TOPICS: dict[str, TopicSpec] = {
             "cycle": _f(_INT, "cycle counter"),
             "scheduled": _f(_NUM, "scheduled start of the cycle on the run's clock, s"),
             "lateness": _f(_NUM, "actual start - scheduled start, s"),
-            "feedback_arrival": _f(_NUM, "feedback arrival - scheduled, s (null if missed)"),
+            "feedback_arrival": _f(_NUM, "feedback arrival - scheduled, s", "feedback was missed"),
             "compute": _f(_NUM, "feedback-to-command compute time (CPU), s"),
             "send": _f(_NUM, "AmpCommand send - scheduled, s"),
             "overrun": _f(_BOOL, "the command went out after the next cycle was due"),
@@ -216,22 +258,29 @@ PERMISSIVE = TopicSpec("sea_hil.Record", _object_schema(
 
 
 def decoded_topic_spec(message: cantools.database.Message) -> TopicSpec:
-    """Schema of ``/can/decoded/<name>``: one property per signal (+ ``<signal>_value`` for choices)."""
+    """Schema of ``/can/decoded/<name>``: one property per signal (+ ``<signal>_value`` for choices).
+
+    A value-table signal is a string (its label, or the number as text for a value outside the
+    table) and ``<signal>_value`` its number, for plots; ``units`` names the unit of each signal
+    that has one.
+    """
     props: dict[str, dict[str, Any]] = {
-        "id": {"type": "integer", "description": "arbitration ID"},
-        "axis": {"type": "integer", "description": "axis (low ID bits)"},
-        "e2e": {"type": "string", "description": "host's E2E verdict ('' if not checked)"},
-        "direction": {"type": "string", "enum": ["rx", "tx"]},
-        "units": {"type": "object", "additionalProperties": {"type": "string"},
-                  "description": "unit of each signal that has one"},
+        "id": _f(_INT, "arbitration ID"),
+        "axis": _f(_INT, "axis (low ID bits)"),
+        "e2e": _f(_STR, "host's E2E verdict ('' if not checked)"),
+        "direction": {"type": "string", "enum": ["rx", "tx"], "description": "rx or tx, seen from the host"},
     }
+    units = {sig.name: _f(_STR, f"unit of {sig.name}") for sig in message.signals if sig.unit}
+    if units:
+        props["units"] = {"type": "object", "properties": units,
+                          "description": "unit of each signal that has one"}
     for sig in message.signals:
         desc = f"{sig.comment or sig.name}" + (f"; unit: {sig.unit}" if sig.unit else "")
         if sig.choices:
-            props[sig.name] = {"type": ["string", "number"], "description": desc + "; value-table label"}
-            props[f"{sig.name}_value"] = {"type": "number", "description": f"raw value of {sig.name}"}
+            props[sig.name] = _f(_STR, desc + "; value-table label (the number as text outside the table)")
+            props[f"{sig.name}_value"] = _f(_NUM, f"raw value of {sig.name}")
         else:
-            props[sig.name] = {"type": "number", "description": desc}
+            props[sig.name] = _f(_NUM, desc)
     return TopicSpec(f"sea_hil.can.{message.name}", _object_schema(
         f"sea_hil.can.{message.name}", message.comment or message.name, props,
         ["id", "e2e"]), project=False)
@@ -298,6 +347,11 @@ def git_revision(cwd: Path | None = None) -> str:
     return out.stdout.strip() if out.returncode == 0 else ""
 
 
+def _utc(ns: int) -> str:
+    """ISO 8601 UTC text of ``ns`` since the Unix epoch."""
+    return datetime.datetime.fromtimestamp(ns / 1e9, datetime.UTC).isoformat()
+
+
 def part_path(path: Path) -> Path:
     """``run.mcap`` -> ``run.mcap.part``."""
     return path.with_name(path.name + PART_SUFFIX)
@@ -327,16 +381,19 @@ class FrameDecoder:
         except Exception:
             return None
         out: dict[str, Any] = {"id": frame_id, "axis": frame_id & ((1 << self.axis_bits) - 1),
-                               "e2e": e2e, "units": self._units[message.name]}
+                               "e2e": e2e}
+        units = self._units[message.name]
+        if units:
+            out["units"] = units
         for name, value in signals.items():
             if isinstance(value, cantools.database.namedsignalvalue.NamedSignalValue):
                 out[name] = value.name
                 out[f"{name}_value"] = value.value
+            elif message.get_signal_by_name(name).choices:  # a value outside the value table
+                out[name] = str(to_jsonable(value))
+                out[f"{name}_value"] = to_jsonable(value)
             else:
                 out[name] = to_jsonable(value)
-                sig = message.get_signal_by_name(name)
-                if sig.choices:
-                    out[f"{name}_value"] = to_jsonable(value)
         return message.name, out
 
 
@@ -370,7 +427,8 @@ class McapLogger:
     def __init__(self, path: Path | str, *, metadata: dict[str, dict[str, str]] | None = None,
                  attachments: list[tuple[str, bytes, str]] | None = None, queue_size: int = 1 << 16,
                  flush_interval: float = 1.0, dbc_path: Path | str = protocol.DBC_PATH,
-                 chunk_size: int = 1 << 20) -> None:
+                 chunk_size: int = 1 << 20, start_time_ns: int | None = None,
+                 frame_time_offset_ns: int = 0, backpressure: bool = False) -> None:
         if queue_size < 1:
             raise ValueError(f"queue_size must be >= 1, got {queue_size}")
         if not flush_interval > 0:
@@ -383,6 +441,14 @@ class McapLogger:
         self.flush_interval = flush_interval
         self.dbc_path = Path(dbc_path)
         self.chunk_size = chunk_size
+        #: a given start time makes the file reproducible: no wall-clock reading goes into it and
+        #: chunks close on log time only (the same records give the same bytes)
+        self.reproducible = start_time_ns is not None
+        self.start_time_ns = time.time_ns() if start_time_ns is None else int(start_time_ns)
+        #: added to a frame's own timestamp for its publish time (lockstep: the run's epoch)
+        self.frame_time_offset_ns = int(frame_time_offset_ns)
+        #: wait for room instead of dropping when the queue is full (lockstep runs: no deadlines)
+        self.backpressure = backpressure
         self._queue: collections.deque[tuple[Any, ...]] = collections.deque()
         self._drop_lock = threading.Lock()
         self._dropped_by_topic: dict[str, int] = {}
@@ -400,6 +466,11 @@ class McapLogger:
 
     def _put(self, item: tuple[Any, ...], topic: str) -> bool:
         if len(self._queue) >= self.queue_size:
+            if self.backpressure and self.error is None and self._thread is not None:
+                while len(self._queue) >= self.queue_size and self._thread.is_alive():
+                    time.sleep(1e-4)  # lockstep: no deadline to miss, so wait for the writer
+                self._queue.append(item)
+                return True
             with self._drop_lock:
                 self.dropped += 1
                 self._dropped_by_topic[topic] = self._dropped_by_topic.get(topic, 0) + 1
@@ -482,7 +553,7 @@ class McapLogger:
         self._channels: dict[str, int] = {}
         self._sequence: dict[int, int] = {}
         self._decoded_specs: dict[str, TopicSpec] = {}
-        now = datetime.datetime.now(datetime.UTC).isoformat()
+        now = _utc(self.start_time_ns)
         run = {"version": __version__, "git_revision": "",
                "dbc_sha256": hashlib.sha256(dbc_bytes).hexdigest(), "dbc_file": self.dbc_path.name,
                "python": platform.python_version(), "started_utc": now,
@@ -498,7 +569,7 @@ class McapLogger:
         attachments = list(self.attachments)
         if self.dbc_path.name not in names:
             attachments.insert(0, (self.dbc_path.name, dbc_bytes, "text/plain"))
-        t = time.time_ns()
+        t = self.start_time_ns
         for name, data, media_type in attachments:
             payload = data.encode() if isinstance(data, str) else bytes(data)
             self._writer.add_attachment(create_time=t, log_time=t, name=name, media_type=media_type,
@@ -512,6 +583,7 @@ class McapLogger:
         if cid is None:
             sid = self._schemas.get(spec.schema_name)
             if sid is None:
+                check_schema(spec.schema, spec.schema_name)  # the viewer would drop the channel
                 sid = self._writer.register_schema(spec.schema_name, "jsonschema",
                                                    json.dumps(spec.schema).encode())
                 self._schemas[spec.schema_name] = sid
@@ -542,7 +614,8 @@ class McapLogger:
             if not (msg.is_error_frame or msg.is_remote_frame):
                 decoded = self._decoder.decode(msg.arbitration_id, bytes(msg.data), e2e)
             rec = frame_record(msg, channel, e2e, decoded[0] if decoded else None)
-            publish = rec["timestamp_ns"] if rec["timestamp_ns"] is not None else log_time
+            publish = (rec["timestamp_ns"] + self.frame_time_offset_ns if rec["timestamp_ns"] is not None
+                       else log_time)
             self._write(topic, TOPICS[topic], log_time, publish, rec)
             if decoded is not None:
                 name, obj = decoded
@@ -583,12 +656,15 @@ class McapLogger:
     def _run(self) -> None:
         queue = self._queue
         reported = 0
-        next_flush = time.monotonic() + self.flush_interval
+        interval = self.flush_interval
+        wall_flush = math.inf if self.reproducible else time.monotonic() + interval
+        log_flush: float | None = None  # next flush in log time (ns), set by the first record
         bad_topics: set[str] = set()
         try:
             while True:
                 stopping = self._stop.is_set()
-                while queue:
+                due = False
+                while queue and not due:
                     item = queue.popleft()
                     try:
                         self._handle(item)
@@ -597,17 +673,19 @@ class McapLogger:
                             bad_topics.add(item[1])
                             self._write_event(item[2], "ERROR",
                                               f"record on {item[1]} not logged: {exc!r}", "sea-hil.mcap_log")
-                    if time.monotonic() >= next_flush:
-                        break
+                    if log_flush is None:
+                        log_flush = self._last_time + interval * 1e9
+                    due = self._last_time >= log_flush or time.monotonic() >= wall_flush
                 reported = self._report_drops(reported)
-                now = time.monotonic()
-                if now >= next_flush:
+                if due or time.monotonic() >= wall_flush:
                     self._flush()
-                    next_flush = now + self.flush_interval
+                    if not self.reproducible:
+                        wall_flush = time.monotonic() + interval
+                    log_flush = self._last_time + interval * 1e9
                 if stopping and not queue:
                     break
                 if not queue:
-                    self._stop.wait(min(0.005, self.flush_interval))
+                    self._stop.wait(min(0.005, interval))
             self._finish()
         except BaseException as exc:
             self.error = exc
@@ -624,7 +702,8 @@ class McapLogger:
             "written": str(self.written), "dropped": str(self.dropped),
             "dropped_by_topic": json.dumps(by_topic, sort_keys=True),
             "queue_size": str(self.queue_size),
-            "closed_utc": datetime.datetime.now(datetime.UTC).isoformat()})
+            "closed_utc": _utc(max(self._last_time, self.start_time_ns) if self.reproducible
+                               else time.time_ns())})
         self._writer.finish()
         self._file.flush()
         os.fsync(self._file.fileno())

@@ -36,6 +36,9 @@ class RunOptions:
     realtime: RealtimeSettings = field(default_factory=RealtimeSettings)
     stop: threading.Event | None = None
     status: Callable[[Driver], None] | None = None  # called from a status thread at ~4 Hz
+    #: lockstep only: the log's time line starts here (s since the Unix epoch). None = the
+    #: wall-clock start of the run; a fixed value makes the log file reproducible byte for byte.
+    log_epoch: float | None = None
 
 
 @dataclass
@@ -57,7 +60,7 @@ class RunResult:
 
 
 def _open_logger(path: Path, config: Config, scenario: Scenario, interface: str, channel: str,
-                 lockstep: bool):
+                 clock: LockstepClock | RealTimeClock, reproducible: bool):
     """Thread writer in lockstep (deterministic, no deadlines); a writer process in real time."""
     from sea_hil.mcap_log import McapLogger
     from sea_hil.mcap_process import ProcessMcapLogger
@@ -66,17 +69,27 @@ def _open_logger(path: Path, config: Config, scenario: Scenario, interface: str,
         "sea-hil": {
             "interface": interface,
             "channel": channel, "rate_hz": str(config.rig.control_rate),
-            "time_mode": "lockstep" if lockstep else "realtime", "scenario": scenario.name,
+            "time_mode": "lockstep" if clock.lockstep else "realtime", "scenario": scenario.name,
+            "log_epoch_ns": str(clock.epoch_ns),
             "modulation": config.controller.safety.modulation.value,
             "energy_max_J": str(config.controller.safety.energy_max),
             "power_max_W": str(config.controller.safety.power_max),
         },
     }
     attachments = [("config.yaml", dump_config(config).encode(), "application/yaml")]
-    kind = McapLogger if lockstep else ProcessMcapLogger
-    logger = kind(path, metadata=meta, attachments=attachments, dbc_path=DBC_PATH)
+    logger: McapLogger | ProcessMcapLogger
+    if clock.lockstep:
+        logger = McapLogger(path, metadata=meta, attachments=attachments, dbc_path=DBC_PATH,
+                            start_time_ns=clock.epoch_ns if reproducible else None,
+                            frame_time_offset_ns=clock.epoch_ns, backpressure=True)
+    else:
+        logger = ProcessMcapLogger(path, metadata=meta, attachments=attachments, dbc_path=DBC_PATH)
     logger.start()
     return logger
+
+
+def _no_stopwatch() -> float:
+    return 0.0
 
 
 def run_session(config: Config, scenario: Scenario, options: RunOptions) -> RunResult:
@@ -87,16 +100,25 @@ def run_session(config: Config, scenario: Scenario, options: RunOptions) -> RunR
     in_process = options.bus is None
     lockstep = options.lockstep and in_process
     if in_process:
-        interface, channel = "virtual", f"sea-hil-{uuid.uuid4().hex[:8]}"
-        host_bus = can.Bus(interface=interface, channel=channel, preserve_timestamps=lockstep)
-        rig_bus = can.Bus(interface=interface, channel=channel, preserve_timestamps=lockstep)
+        # a private channel per session (parallel runs never share a bus); logged as "in-process"
+        interface, channel = "virtual", "in-process"
+        private = f"sea-hil-{uuid.uuid4().hex[:8]}"
+        host_bus = can.Bus(interface=interface, channel=private, preserve_timestamps=lockstep)
+        rig_bus = can.Bus(interface=interface, channel=private, preserve_timestamps=lockstep)
     else:
         assert options.bus is not None
         interface, channel = options.bus
         kwargs = {"bitrate": config.rig.bus.bitrate} if interface not in ("virtual", "remote") else {}
         host_bus = can.Bus(interface=interface, channel=channel, **kwargs)
         rig_bus = None
-    clock: LockstepClock | RealTimeClock = LockstepClock() if lockstep else RealTimeClock()
+    clock: LockstepClock | RealTimeClock
+    if lockstep:
+        epoch_ns = time.time_ns() if options.log_epoch is None else round(options.log_epoch * 1e9)
+        # a reproducible log holds no machine-dependent number: compute times are not measured
+        clock = LockstepClock(epoch_ns=epoch_ns,
+                              perf=time.perf_counter if options.log_epoch is None else _no_stopwatch)
+    else:
+        clock = RealTimeClock()
     logger = None
     rig = None
     status_stop = threading.Event()
@@ -105,7 +127,8 @@ def run_session(config: Config, scenario: Scenario, options: RunOptions) -> RunR
     bringup_error = ""
     try:
         if options.log_path is not None:
-            logger = _open_logger(options.log_path, config, scenario, interface, channel, lockstep)
+            logger = _open_logger(options.log_path, config, scenario, interface, channel, clock,
+                                  reproducible=options.log_epoch is not None)
         if in_process:
             assert rig_bus is not None
             lg = logger

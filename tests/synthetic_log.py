@@ -71,7 +71,9 @@ def write_synthetic_log(path: Path | str, cycles: int = 400, *, drop_rx_cycles: 
             changed = new_state != state
             state = new_state
             lg.log("/safety/supervisor", t_ns, {
-                "t": t, "state": state, "reason_code": "ENERGY_LIMIT" if state == "STOPPING" else "OK",
+                "t": t, "state": state,
+                "reason": "ENERGY_LIMIT" if state == "STOPPING" else "BRINGUP_COMPLETE",
+                "reason_code": 70 if state == "STOPPING" else 2,
                 "reason_text": "E_p above E_max for 0.5 s" if state == "STOPPING" else "running",
                 "stop_category": 1 if state == "STOPPING" else None, "changed": changed})
             if changed:
@@ -106,8 +108,10 @@ def write_synthetic_log(path: Path | str, cycles: int = 400, *, drop_rx_cycles: 
             t=t, q=q, q_dot=q_dot, theta=theta, theta_dot=0.8 * q_dot, tau=tau, tau_ref=tau * 1.02,
             tau_m=0.1 * current, current=current, q_ref=0.0, K=K, D=0.02, K_nominal=0.2755, D_bar=0.02,
             energy_limited=K < 0.2755, power_limited=False, mode="on" if modulation else "off",
-            E_p=e_p if k != 5 else float("nan"), V=e_p + 0.01, P_act=p_act, P_con=1.1 * p_act,
-            E_act=e_act, E_con=e_con, behaviour="passive", active=False, saturated=False, bridged=False)
+            E_p=e_p, V=e_p + 0.01, P_act=p_act, P_con=1.1 * p_act,
+            E_act=e_act, E_con=e_con, behaviour="passive", active=False, saturated=False, bridged=False,
+            energy_max=0.25 if modulation and k != 5 else float("nan"),
+            power_max=0.25 if modulation else float("nan"))
         for topic in ("/sea/state", "/safety/impedance", "/safety/energy"):
             lg.log(topic, t_ns + 900_000, out)
         lg.log("/loop/timing", t_ns + 1_000_000, CycleTiming(

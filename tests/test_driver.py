@@ -32,7 +32,9 @@ def base_scenario(faults=(), duration=DURATION, q0=1.0):
 
 def run(tmp_path: Path, scenario, config: Config | None = None, duration=None):
     config = config or load_config()
-    result = run_session(config, scenario, RunOptions(duration=duration, log_path=tmp_path / "run.mcap"))
+    # log_epoch 0: log times are the simulated time (and the log reproducible)
+    result = run_session(config, scenario, RunOptions(duration=duration, log_path=tmp_path / "run.mcap",
+                                                      log_epoch=0.0))
     assert result.log_path is not None and result.log_path.exists(), "the log is always closed and renamed"
     return config, result, Log(result.log_path)
 

@@ -44,7 +44,7 @@ def test_inspect_clean_log(logs, capsys) -> None:
     rates = {f["name"]: f["rate_hz"] for f in rep.frames}
     assert rates["Sync"] == pytest.approx(200.0) and rates["HeartbeatHost"] == pytest.approx(10.0)
     stop = rep.transitions[-1]
-    assert stop["to"] == "STOPPING" and stop["stop_category"] == 1 and stop["reason_code"] == "ENERGY_LIMIT"
+    assert stop["to"] == "STOPPING" and stop["stop_category"] == 1 and stop["reason"] == "ENERGY_LIMIT"
     assert rep.peaks["E_p"] > 0 and rep.peaks["abs_tau"] > 0 and "true_P_act" in rep.peaks
 
 
@@ -91,7 +91,7 @@ def test_read_topic_and_arrays(logs) -> None:
     recs = read_topic(logs["clean"], "/safety/energy")
     assert len(recs) == 300 and "_log_time_ns" in recs[0]
     arr = read_arrays(logs["clean"], "/safety/energy")
-    assert arr["E_p"].shape == (300,) and np.isnan(arr["E_p"][5])
+    assert arr["E_p"].shape == (300,) and np.isnan(arr["energy_max"][5]) and arr["energy_max"][6] == 0.25
     assert arr["_log_time_ns"].dtype == np.int64
 
 

@@ -22,7 +22,7 @@ from sea_hil import __version__, protocol
 from sea_hil.logtools import Log
 from sea_hil.logtools.inspect import analyse
 from sea_hil.logtools.recover import recover
-from sea_hil.mcap_log import STATS_METADATA, McapLogger, to_jsonable
+from sea_hil.mcap_log import STATS_METADATA, McapLogger, to_jsonable, value_schema
 
 CYCLES = 300
 PER_CYCLE = ("/sea/state", "/safety/impedance", "/safety/energy", "/loop/timing", "/sim/truth")
@@ -68,7 +68,7 @@ def test_per_cycle_topics_have_one_message_per_cycle(run) -> None:
     assert set(imp) >= {"K", "D", "K_nominal", "D_bar", "energy_limited", "power_limited", "mode"}
     energy = log.messages("/safety/energy")
     assert set(energy[7]) >= {"E_p", "V", "P_act", "P_con", "E_act", "E_con", "behaviour"}
-    assert energy[5]["E_p"] is None  # NaN -> null
+    assert energy[5]["energy_max"] is None and energy[6]["energy_max"] == 0.25  # NaN -> null
     timing = log.messages("/loop/timing")[7]
     assert set(timing) >= {"scheduled", "lateness", "feedback_arrival", "compute", "send", "overrun",
                            "missed_feedback"}
@@ -83,7 +83,7 @@ def test_all_messages_validate_against_their_schemas(run) -> None:
             assert schema is not None and schema.encoding == "jsonschema"
             assert channel.message_encoding == "json"
             if schema.id not in validators:
-                body = json.loads(schema.data)
+                body = value_schema(json.loads(schema.data))  # "May be null" fields accept null
                 cls = jsonschema.validators.validator_for(body, default=jsonschema.Draft202012Validator)
                 cls.check_schema(body)
                 validators[schema.id] = cls(body)
@@ -119,7 +119,8 @@ def test_decoded_topics_equal_an_independent_cantools_decode(run) -> None:
         assert len(got) == len(exp), name
         for g, e in zip(got, exp, strict=True):
             assert {k: g[k] for k in e} == pytest.approx(e)
-            assert g["units"] == {s.name: s.unit for s in db.get_message_by_name(name).signals if s.unit}
+            units = {s.name: s.unit for s in db.get_message_by_name(name).signals if s.unit}
+            assert g.get("units", {}) == units
     assert log.messages("/can/decoded/AmpStatus")[0]["State"] == "ENABLED"
     assert log.messages("/can/decoded/AmpStatus")[0]["e2e"] == "ok"
 

@@ -161,6 +161,7 @@ def analyse(path: Path | str, dbc_path: Path | str = protocol.DBC_PATH) -> Repor
         if r.get("state") != last:
             rep.transitions.append({"time_s": (r[LOG_TIME] - rep.start_ns) / 1e9, "from": last,
                                     "to": r.get("state"), "reason_code": r.get("reason_code"),
+                                    "reason": r.get("reason") or r.get("reason_code"),
                                     "reason_text": r.get("reason_text"),
                                     "stop_category": r.get("stop_category")})
             last = r.get("state")
@@ -236,7 +237,7 @@ def format_report(rep: Report) -> str:
     for t in rep.transitions:
         cat = f" (stop category {t['stop_category']})" if t.get("stop_category") is not None else ""
         out.append(f"  {t['time_s']:10.3f} s {t['from']} -> {t['to']}{cat}: "
-                   f"[{t['reason_code']}] {t['reason_text'] or ''}")
+                   f"[{t['reason']}] {t['reason_text'] or ''}")
     peaks = (f"{k} = {'-' if v is None else f'{v:.4g}'}" for k, v in rep.peaks.items())
     out.append("peaks: " + ", ".join(peaks))
     if rep.errors:
