@@ -15,6 +15,7 @@ from pathlib import Path
 
 from sea_hil import __version__
 from sea_hil.config import CONFIG_DIR, Config, ConfigError, load_config
+from sea_hil.foxglove_live import LiveSettings, parse_endpoint
 
 #: verb -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -50,6 +51,33 @@ def add_scenario_arg(parser: argparse.ArgumentParser, default: str | None = None
 def add_bus_arg(parser: argparse.ArgumentParser, help_text: str) -> None:
     """``--bus INTERFACE:CHANNEL`` (split at the first colon)."""
     parser.add_argument("--bus", default=None, metavar="INTERFACE:CHANNEL", help=help_text)
+
+
+def add_live_args(parser: argparse.ArgumentParser) -> None:
+    """``--foxglove [HOST:]PORT`` and ``--foxglove-decimate N``: serve the log's topics live."""
+    parser.add_argument("--foxglove", metavar="[HOST:]PORT", default=None,
+                        help="serve the run live over the Foxglove WebSocket protocol (binds 127.0.0.1 "
+                             "unless HOST is given; port 0 picks a free one); in Foxglove: Open connection "
+                             "-> Foxglove WebSocket -> ws://127.0.0.1:PORT")
+    parser.add_argument("--foxglove-decimate", type=int, default=1, metavar="N",
+                        help="send every N-th per-cycle and frame message to the viewer (default 1; the "
+                             "log file keeps all)")
+
+
+def live_from_args(args: argparse.Namespace) -> LiveSettings | None:
+    """The live-view settings of ``--foxglove`` (None without it)."""
+    if args.foxglove is None:
+        return None
+    try:
+        host, port = parse_endpoint(args.foxglove)
+        return LiveSettings(port=port, host=host, decimate=args.foxglove_decimate)
+    except ValueError as exc:
+        raise ConfigError("--foxglove", args.foxglove, str(exc)) from None
+
+
+def announce_live(url: str) -> None:
+    """Tell the user where the live view is."""
+    print(f"Foxglove live view: {url} (Open connection -> Foxglove WebSocket)", file=sys.stderr, flush=True)
 
 
 def parse_bus(text: str) -> tuple[str, str]:

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import base64
 import collections
+import contextlib
 import dataclasses
 import datetime
 import enum
@@ -48,6 +49,7 @@ import can
 import cantools
 
 from sea_hil import __version__, protocol
+from sea_hil.foxglove_live import LiveSettings, LiveView
 from sea_hil.foxglove_rules import check_schema
 
 PART_SUFFIX = ".part"
@@ -415,26 +417,90 @@ def frame_record(msg: can.Message, channel: str, e2e: str, name: str | None) -> 
 _RECORD, _FRAME, _EVENT = 0, 1, 2
 
 
+class _McapFile:
+    """The file side of :class:`McapLogger`: ``<name>.mcap.part``, chunks, summary, rename.
+
+    Used by the writer thread only.  Registers each schema and channel on first use (refusing a
+    schema the viewer would drop) and numbers each channel's messages.
+    """
+
+    def __init__(self, logger: McapLogger, path: Path, dbc_bytes: bytes) -> None:
+        from mcap.writer import CompressionType, Writer
+
+        self.path = path
+        self.part_path = part_path(path)
+        self._file = open(self.part_path, "wb")  # noqa: SIM115 -- closed by finish()/abort()
+        self._writer = Writer(self._file, chunk_size=logger.chunk_size, compression=CompressionType.ZSTD)
+        self._writer.start(profile="", library=f"sea-hil {__version__}")
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._sequence: dict[int, int] = {}
+        for name, data in logger.metadata_records(dbc_bytes):
+            self._writer.add_metadata(name, data)
+        t = logger.start_time_ns
+        for name, payload, media_type in logger.attachment_records(dbc_bytes):
+            self._writer.add_attachment(create_time=t, log_time=t, name=name, media_type=media_type,
+                                        data=payload)
+        self.flush()
+
+    def write(self, topic: str, spec: TopicSpec, log_time: int, publish_time: int, data: bytes) -> None:
+        cid = self._channels.get(topic)
+        if cid is None:
+            sid = self._schemas.get(spec.schema_name)
+            if sid is None:
+                sid = self._writer.register_schema(spec.schema_name, "jsonschema",
+                                                   json.dumps(spec.schema).encode())
+                self._schemas[spec.schema_name] = sid
+            cid = self._channels[topic] = self._writer.register_channel(topic, "json", sid)
+        seq = self._sequence.get(cid, 0)
+        self._sequence[cid] = seq + 1
+        self._writer.add_message(cid, log_time=log_time, data=data, publish_time=publish_time, sequence=seq)
+
+    def flush(self) -> None:
+        """Close the open chunk, flush and fsync: everything so far survives a crash."""
+        self._writer.flush()
+        self._file.flush()
+        os.fsync(self._file.fileno())
+
+    def finish(self, stats: dict[str, str]) -> None:
+        """Write the stats record and the summary, close, rename ``.part`` -> ``.mcap``."""
+        self._writer.add_metadata(STATS_METADATA, stats)
+        self._writer.finish()
+        self._file.flush()
+        os.fsync(self._file.fileno())
+        self._file.close()
+        os.replace(self.part_path, self.path)
+
+    def abort(self) -> None:
+        """After a writer failure: keep what is on disk for ``sea-hil recover``."""
+        with contextlib.suppress(Exception):
+            self._file.flush()
+            os.fsync(self._file.fileno())
+
+
 class McapLogger:
     """Bounded-queue MCAP logger; see the module docstring for the policies.
 
-    ``metadata`` maps metadata record names to string dicts (e.g. ``{"bus": {"interface":
-    "socketcan", "channel": "can0"}, "run": {"rate": "200"}}``); the logger adds the ``sea-hil``
-    record (version, git revision, DBC sha256, python).  ``attachments`` are (name, data,
-    media_type); the DBC is attached unless an attachment of the same name is given.
+    ``path`` None writes no file (a live view only).  ``metadata`` maps metadata record names to
+    string dicts (e.g. ``{"bus": {"interface": "socketcan", "channel": "can0"}}``); the logger
+    adds the ``sea-hil`` record (version, git revision, DBC sha256, python).  ``attachments`` are
+    (name, data, media_type); the DBC is attached unless an attachment of the same name is given.
+    ``live`` serves every record over the Foxglove WebSocket protocol as well
+    (:mod:`sea_hil.foxglove_live`); ``live_url`` says where once started.
     """
 
-    def __init__(self, path: Path | str, *, metadata: dict[str, dict[str, str]] | None = None,
+    def __init__(self, path: Path | str | None, *, metadata: dict[str, dict[str, str]] | None = None,
                  attachments: list[tuple[str, bytes, str]] | None = None, queue_size: int = 1 << 16,
                  flush_interval: float = 1.0, dbc_path: Path | str = protocol.DBC_PATH,
                  chunk_size: int = 1 << 20, start_time_ns: int | None = None,
-                 frame_time_offset_ns: int = 0, backpressure: bool = False) -> None:
+                 frame_time_offset_ns: int = 0, backpressure: bool = False,
+                 live: LiveSettings | None = None) -> None:
         if queue_size < 1:
             raise ValueError(f"queue_size must be >= 1, got {queue_size}")
         if not flush_interval > 0:
             raise ValueError(f"flush_interval must be > 0 s, got {flush_interval}")
-        self.path = Path(path)
-        self.part_path = part_path(self.path)
+        self.path = None if path is None else Path(path)
+        self.part_path = None if self.path is None else part_path(self.path)
         self.metadata = {k: {str(a): str(b) for a, b in v.items()} for k, v in (metadata or {}).items()}
         self.attachments = list(attachments or [])
         self.queue_size = queue_size
@@ -449,6 +515,8 @@ class McapLogger:
         self.frame_time_offset_ns = int(frame_time_offset_ns)
         #: wait for room instead of dropping when the queue is full (lockstep runs: no deadlines)
         self.backpressure = backpressure
+        self.live_settings = live
+        self.live_url = ""
         self._queue: collections.deque[tuple[Any, ...]] = collections.deque()
         self._drop_lock = threading.Lock()
         self._dropped_by_topic: dict[str, int] = {}
@@ -459,8 +527,12 @@ class McapLogger:
         self.error: BaseException | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._closed: Path | None = None
+        self._closed = False
         self._last_time = 0
+        self._file: _McapFile | None = None
+        self._live: LiveView | None = None
+        self._checked: set[str] = set()  # schema names checked against the viewer's rules
+        self._decoded_specs: dict[str, TopicSpec] = {}
 
     # -- hot path (any thread): append a tuple, nothing else
 
@@ -507,29 +579,44 @@ class McapLogger:
     # -- lifecycle
 
     def start(self) -> None:
-        """Open ``<path>.part``, write header/metadata/attachments, start the writer thread."""
+        """Open ``<path>.part`` (header, metadata, attachments), start the live view and the writer."""
         if self._thread is not None:
             return
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._open()  # in the caller's thread: errors (bad path, bad DBC) surface here
-        self._thread = threading.Thread(target=self._run, name=f"mcap-writer:{self.path.name}",
-                                        daemon=True)
+        # in the caller's thread: errors (bad path, bad DBC, port in use) surface here
+        self._decoder = FrameDecoder(self.dbc_path)
+        if self.path is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = _McapFile(self, self.path, self.dbc_path.read_bytes())
+        if self.live_settings is not None:
+            try:
+                self._live = LiveView(self.live_settings)
+            except Exception:
+                if self._file is not None:
+                    self._file.abort()
+                raise
+            self.live_url = self._live.url
+        name = self.path.name if self.path is not None else "live"
+        self._thread = threading.Thread(target=self._run, name=f"mcap-writer:{name}", daemon=True)
         self._thread.start()
 
-    def close(self) -> Path:
-        """Drain the queue, finish the file, rename ``.part`` -> ``.mcap``; idempotent."""
-        if self._closed is not None:
-            return self._closed
+    def close(self) -> Path | None:
+        """Drain the queue, finish the file, rename ``.part`` -> ``.mcap``; idempotent.
+
+        Returns the log's path (None without a file).
+        """
+        if self._closed:
+            return self.path
         if self._thread is None:
             self.start()
         assert self._thread is not None
         self._stop.set()
         self._thread.join()
+        if self._live is not None:
+            self._live.close()
+        self._closed = True
         if self.error is not None:
             raise RuntimeError(f"{self.part_path}: MCAP writer failed: {self.error!r}; "
                                f"data up to the last flush can be rebuilt with 'sea-hil recover'")
-        os.replace(self.part_path, self.path)
-        self._closed = self.path
         return self.path
 
     def __enter__(self) -> McapLogger:
@@ -539,68 +626,42 @@ class McapLogger:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    # -- writer thread
+    # -- what goes into the file besides messages
 
-    def _open(self) -> None:
-        from mcap.writer import CompressionType, Writer
-
-        self._decoder = FrameDecoder(self.dbc_path)
-        dbc_bytes = self.dbc_path.read_bytes()
-        self._file = open(self.part_path, "wb")  # noqa: SIM115 -- owned by the writer thread
-        self._writer = Writer(self._file, chunk_size=self.chunk_size, compression=CompressionType.ZSTD)
-        self._writer.start(profile="", library=f"sea-hil {__version__}")
-        self._schemas: dict[str, int] = {}
-        self._channels: dict[str, int] = {}
-        self._sequence: dict[int, int] = {}
-        self._decoded_specs: dict[str, TopicSpec] = {}
-        now = _utc(self.start_time_ns)
+    def metadata_records(self, dbc_bytes: bytes) -> list[tuple[str, dict[str, str]]]:
+        """The ``sea-hil`` record (version, revision, DBC, python, start) and the caller's records."""
         run = {"version": __version__, "git_revision": "",
                "dbc_sha256": hashlib.sha256(dbc_bytes).hexdigest(), "dbc_file": self.dbc_path.name,
-               "python": platform.python_version(), "started_utc": now,
+               "python": platform.python_version(), "started_utc": _utc(self.start_time_ns),
                "queue_size": str(self.queue_size), "flush_interval_s": str(self.flush_interval)}
         run.update(self.metadata.get(RUN_METADATA, {}))  # the caller's keys win, ours stay
         if not run.get("git_revision"):
             run["git_revision"] = git_revision()
-        self._writer.add_metadata(RUN_METADATA, run)
-        for name, data in self.metadata.items():
-            if name != RUN_METADATA:
-                self._writer.add_metadata(name, data)
-        names = {a[0] for a in self.attachments}
-        attachments = list(self.attachments)
-        if self.dbc_path.name not in names:
-            attachments.insert(0, (self.dbc_path.name, dbc_bytes, "text/plain"))
-        t = self.start_time_ns
-        for name, data, media_type in attachments:
-            payload = data.encode() if isinstance(data, str) else bytes(data)
-            self._writer.add_attachment(create_time=t, log_time=t, name=name, media_type=media_type,
-                                        data=payload)
-        self._writer.flush()
-        self._file.flush()
-        os.fsync(self._file.fileno())
+        return [(RUN_METADATA, run)] + [(k, v) for k, v in self.metadata.items() if k != RUN_METADATA]
 
-    def _channel(self, topic: str, spec: TopicSpec) -> int:
-        cid = self._channels.get(topic)
-        if cid is None:
-            sid = self._schemas.get(spec.schema_name)
-            if sid is None:
-                check_schema(spec.schema, spec.schema_name)  # the viewer would drop the channel
-                sid = self._writer.register_schema(spec.schema_name, "jsonschema",
-                                                   json.dumps(spec.schema).encode())
-                self._schemas[spec.schema_name] = sid
-            cid = self._writer.register_channel(topic, "json", sid)
-            self._channels[topic] = cid
-        return cid
+    def attachment_records(self, dbc_bytes: bytes) -> list[tuple[str, bytes, str]]:
+        """The caller's attachments, with the DBC first unless the caller attached one of that name."""
+        attachments = [(n, d.encode() if isinstance(d, str) else bytes(d), m) for n, d, m in self.attachments]
+        if self.dbc_path.name not in {a[0] for a in attachments}:
+            attachments.insert(0, (self.dbc_path.name, dbc_bytes, "text/plain"))
+        return attachments
+
+    # -- writer thread
 
     def _write(self, topic: str, spec: TopicSpec, log_time: int, publish_time: int,
                obj: dict[str, Any]) -> None:
-        cid = self._channel(topic, spec)
-        seq = self._sequence.get(cid, 0)
-        self._sequence[cid] = seq + 1
+        if spec.schema_name not in self._checked:
+            check_schema(spec.schema, spec.schema_name)  # the viewer would drop the channel
+            self._checked.add(spec.schema_name)
         data = json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
-        self._writer.add_message(cid, log_time=int(log_time), data=data,
-                                 publish_time=int(publish_time), sequence=seq)
+        log_time, publish_time = int(log_time), int(publish_time)
+        if self._file is not None:
+            self._file.write(topic, spec, log_time, publish_time, data)
+        if self._live is not None:
+            self._live.publish(topic, spec.schema_name, spec.schema, data, log_time)
         self.written += 1
-        self._last_time = max(self._last_time, int(log_time))
+        if log_time > self._last_time:
+            self._last_time = log_time
 
     def _handle(self, item: tuple[Any, ...]) -> None:
         kind, topic, log_time = item[0], item[1], item[2]
@@ -648,9 +709,8 @@ class McapLogger:
         return dropped
 
     def _flush(self) -> None:
-        self._writer.flush()
-        self._file.flush()
-        os.fsync(self._file.fileno())
+        if self._file is not None:
+            self._file.flush()
         self.flushed = self.written
 
     def _run(self) -> None:
@@ -689,23 +749,17 @@ class McapLogger:
             self._finish()
         except BaseException as exc:
             self.error = exc
-            try:
-                self._file.flush()
-                os.fsync(self._file.fileno())
-            except Exception:
-                pass
+            if self._file is not None:
+                self._file.abort()
 
     def _finish(self) -> None:
         with self._drop_lock:
             by_topic = dict(self._dropped_by_topic)
-        self._writer.add_metadata(STATS_METADATA, {
-            "written": str(self.written), "dropped": str(self.dropped),
-            "dropped_by_topic": json.dumps(by_topic, sort_keys=True),
-            "queue_size": str(self.queue_size),
-            "closed_utc": _utc(max(self._last_time, self.start_time_ns) if self.reproducible
-                               else time.time_ns())})
-        self._writer.finish()
-        self._file.flush()
-        os.fsync(self._file.fileno())
-        self._file.close()
+        if self._file is not None:
+            self._file.finish({
+                "written": str(self.written), "dropped": str(self.dropped),
+                "dropped_by_topic": json.dumps(by_topic, sort_keys=True),
+                "queue_size": str(self.queue_size),
+                "closed_utc": _utc(max(self._last_time, self.start_time_ns) if self.reproducible
+                                   else time.time_ns())})
         self.flushed = self.written

@@ -20,6 +20,7 @@ import contextlib
 import multiprocessing
 import os
 import queue as queue_module
+import signal
 import threading
 from pathlib import Path
 from typing import Any
@@ -27,6 +28,7 @@ from typing import Any
 import can
 
 from sea_hil import protocol
+from sea_hil.foxglove_live import LiveSettings
 from sea_hil.mcap_log import LOG_TOPIC, RX_TOPIC, TX_TOPIC, McapLogger
 
 _STOP = "__stop__"
@@ -34,18 +36,21 @@ _PARENT_POLL = 0.1  # s
 _NICENESS = 10  # lower scheduling priority of the writer process
 
 
-def _child(path: str, kwargs: dict[str, Any], items: multiprocessing.Queue, results: Any,
+def _child(path: str | None, kwargs: dict[str, Any], items: multiprocessing.Queue, results: Any,
            parent: int) -> None:
     """Writer process: move queued records into a thread-mode McapLogger until told to stop."""
+    # The terminal's Ctrl-C goes to the whole process group; the parent decides when the writer
+    # stops (it sends _STOP after the amplifier is disabled), so the writer ignores SIGINT.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     with contextlib.suppress(OSError):
         os.nice(_NICENESS)  # the control loop's wake-ups must win the CPU over the log writer
-    logger = McapLogger(Path(path), **kwargs)
+    logger = McapLogger(None if path is None else Path(path), **kwargs)
     try:
         logger.start()
     except Exception as exc:
         results.send(("failed", repr(exc)))
         return
-    results.send(("ready", ""))
+    results.send(("ready", logger.live_url))
     orphaned = False
     while True:
         try:
@@ -70,31 +75,35 @@ def _child(path: str, kwargs: dict[str, Any], items: multiprocessing.Queue, resu
         logger.event(logger.last_time_ns, "ERROR", "host process died; log closed by the writer process")
     try:
         final = logger.close()
-        results.send((str(final), logger.written, logger.dropped, logger.flushed, ""))
+        results.send((final, logger.written, logger.dropped, logger.flushed, ""))
     except Exception as exc:  # reported to the parent; the .part file stays for `sea-hil recover`
-        results.send(("", logger.written, logger.dropped, logger.flushed, repr(exc)))
+        results.send((None, logger.written, logger.dropped, logger.flushed, repr(exc)))
 
 
 class ProcessMcapLogger:
     """:class:`McapLogger`'s API with the writer in a child process (see the module docstring)."""
 
-    def __init__(self, path: Path | str, *, metadata: dict[str, dict[str, str]] | None = None,
+    def __init__(self, path: Path | str | None, *, metadata: dict[str, dict[str, str]] | None = None,
                  attachments: list[tuple[str, bytes, str]] | None = None, queue_size: int = 1 << 16,
-                 flush_interval: float = 1.0, dbc_path: Path | str = protocol.DBC_PATH) -> None:
-        self.path = Path(path)
+                 flush_interval: float = 1.0, dbc_path: Path | str = protocol.DBC_PATH,
+                 live: LiveSettings | None = None) -> None:
+        self.path = None if path is None else Path(path)
+        self.live_url = ""
         self._kwargs = {"metadata": metadata, "attachments": attachments, "queue_size": queue_size,
-                        "flush_interval": flush_interval, "dbc_path": Path(dbc_path)}
+                        "flush_interval": flush_interval, "dbc_path": Path(dbc_path), "live": live}
         ctx = multiprocessing.get_context("spawn")  # never fork a process that runs threads
         self._items: multiprocessing.Queue = ctx.Queue(maxsize=queue_size)
         self._results, child_end = ctx.Pipe(duplex=False)
-        self._process = ctx.Process(target=_child, name=f"mcap-writer:{self.path.name}", daemon=False,
-                                    args=(str(self.path), self._kwargs, self._items, child_end, os.getpid()))
+        name = self.path.name if self.path is not None else "live"
+        self._process = ctx.Process(target=_child, name=f"mcap-writer:{name}", daemon=False,
+                                    args=(None if self.path is None else str(self.path), self._kwargs,
+                                          self._items, child_end, os.getpid()))
         self._drop_lock = threading.Lock()
         self._dropped_by_topic: dict[str, int] = {}
         self.dropped = 0
         self.written = 0
         self.flushed = 0
-        self._closed: Path | None = None
+        self._closed = False
 
     # -- hot path
 
@@ -129,7 +138,8 @@ class ProcessMcapLogger:
 
         Waiting keeps the child's start-up (imports, file header) out of the first control cycles.
         """
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if self.path is not None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
         self._process.start()
         state, detail = "no answer", f"no answer within {timeout:g} s"
         with contextlib.suppress(EOFError, OSError):
@@ -137,16 +147,21 @@ class ProcessMcapLogger:
                 state, detail = self._results.recv()
         if state != "ready":
             self._process.join(timeout=5.0)
-            raise RuntimeError(f"{self.path}: MCAP writer process did not start: {detail}")
+            raise RuntimeError(f"{self.path or 'live view'}: MCAP writer process did not start: {detail}")
+        self.live_url = detail
 
-    def close(self, timeout: float = 60.0) -> Path:
-        """Send the drop counts and stop; the child drains, finishes and renames the file."""
-        if self._closed is not None:
-            return self._closed
+    def close(self, timeout: float = 60.0) -> Path | None:
+        """Send the drop counts and stop; the child drains, finishes and renames the file.
+
+        Returns the log's path (None without a file).
+        """
+        if self._closed:
+            return self.path
         with self._drop_lock:
             drops = dict(self._dropped_by_topic)
         self._items.put((_STOP, drops), timeout=timeout)
-        final, error = "", "the writer process ended without an answer"
+        final: Path | None = None
+        error = "the writer process ended without an answer"
         with contextlib.suppress(EOFError, OSError):
             if self._results.poll(timeout):
                 # the child's count includes the drops sent to it above
@@ -155,8 +170,8 @@ class ProcessMcapLogger:
         if self._process.is_alive():
             with contextlib.suppress(Exception):
                 self._process.kill()
-        if error or not final:
+        self._closed = True
+        if error:
             raise RuntimeError(f"{self.path}.part: MCAP writer process failed: {error}; "
                                "data up to the last flush can be rebuilt with 'sea-hil recover'")
-        self._closed = Path(final)
-        return self._closed
+        return final

@@ -14,7 +14,16 @@ import sys
 from datetime import datetime
 from pathlib import Path
 
-from sea_hil.cli import add_bus_arg, add_config_args, add_scenario_arg, config_from_args, parse_bus
+from sea_hil.cli import (
+    add_bus_arg,
+    add_config_args,
+    add_live_args,
+    add_scenario_arg,
+    announce_live,
+    config_from_args,
+    live_from_args,
+    parse_bus,
+)
 from sea_hil.clock import RealtimeSettings
 from sea_hil.config import CONFIG_DIR
 from sea_hil.driver import Driver, RunSummary
@@ -46,6 +55,10 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--log", type=Path, default=None,
                         help="MCAP log path (default runs/<time>-<scenario>.mcap)")
     parser.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
+    parser.add_argument("--log-epoch", type=float, default=None, metavar="S",
+                        help="lockstep: start the log's time line at S s since the Unix epoch "
+                             "(default: the run's wall-clock start); fixed, two runs write identical files")
+    add_live_args(parser)
     parser.add_argument("--fifo-priority", type=int, default=None,
                         help="SCHED_FIFO priority when permitted")
     parser.add_argument("--cpu", type=int, default=None, help="pin the control thread to this CPU")
@@ -130,7 +143,8 @@ def run(args: argparse.Namespace) -> int:
     options = RunOptions(
         duration=args.duration, lockstep=lockstep, bus=bus, log_path=log_path,
         realtime=RealtimeSettings(fifo_priority=args.fifo_priority, cpu=args.cpu),
-        status=None if args.quiet else status_line)
+        status=None if args.quiet else status_line, log_epoch=args.log_epoch,
+        live=live_from_args(args), on_live=announce_live)
     mode = "lockstep" if lockstep else "real time"
     where = "built-in virtual rig" if bus is None else f"{bus[0]}:{bus[1]}"
     print(f"sea-hil run: scenario {scenario.name}, {where}, {mode}, {config.rig.control_rate:g} Hz, "

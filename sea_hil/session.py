@@ -21,6 +21,7 @@ import can
 from sea_hil.clock import LockstepClock, RealTimeClock, RealtimeSettings
 from sea_hil.config import Config, dump_config
 from sea_hil.driver import BringupError, Driver, RunSummary
+from sea_hil.foxglove_live import LiveSettings
 from sea_hil.protocol import DBC_PATH
 from sea_hil.scenario import Scenario
 
@@ -39,6 +40,10 @@ class RunOptions:
     #: lockstep only: the log's time line starts here (s since the Unix epoch). None = the
     #: wall-clock start of the run; a fixed value makes the log file reproducible byte for byte.
     log_epoch: float | None = None
+    #: serve the log's topics live over the Foxglove WebSocket protocol
+    live: LiveSettings | None = None
+    #: called with the live view's ws:// URL once it serves
+    on_live: Callable[[str], None] | None = None
 
 
 @dataclass
@@ -59,8 +64,8 @@ class RunResult:
         return not self.summary.fault or self.expected_stop
 
 
-def _open_logger(path: Path, config: Config, scenario: Scenario, interface: str, channel: str,
-                 clock: LockstepClock | RealTimeClock, reproducible: bool):
+def _open_logger(path: Path | None, config: Config, scenario: Scenario, interface: str, channel: str,
+                 clock: LockstepClock | RealTimeClock, reproducible: bool, live: LiveSettings | None):
     """Thread writer in lockstep (deterministic, no deadlines); a writer process in real time."""
     from sea_hil.mcap_log import McapLogger
     from sea_hil.mcap_process import ProcessMcapLogger
@@ -81,9 +86,10 @@ def _open_logger(path: Path, config: Config, scenario: Scenario, interface: str,
     if clock.lockstep:
         logger = McapLogger(path, metadata=meta, attachments=attachments, dbc_path=DBC_PATH,
                             start_time_ns=clock.epoch_ns if reproducible else None,
-                            frame_time_offset_ns=clock.epoch_ns, backpressure=True)
+                            frame_time_offset_ns=clock.epoch_ns, backpressure=True, live=live)
     else:
-        logger = ProcessMcapLogger(path, metadata=meta, attachments=attachments, dbc_path=DBC_PATH)
+        logger = ProcessMcapLogger(path, metadata=meta, attachments=attachments, dbc_path=DBC_PATH,
+                                   live=live)
     logger.start()
     return logger
 
@@ -126,9 +132,11 @@ def run_session(config: Config, scenario: Scenario, options: RunOptions) -> RunR
     result_summary = RunSummary()
     bringup_error = ""
     try:
-        if options.log_path is not None:
+        if options.log_path is not None or options.live is not None:
             logger = _open_logger(options.log_path, config, scenario, interface, channel, clock,
-                                  reproducible=options.log_epoch is not None)
+                                  reproducible=options.log_epoch is not None, live=options.live)
+            if options.on_live is not None and logger.live_url:
+                options.on_live(logger.live_url)
         if in_process:
             assert rig_bus is not None
             lg = logger

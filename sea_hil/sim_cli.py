@@ -17,8 +17,19 @@ from types import FrameType
 
 import can
 
-from sea_hil.cli import add_bus_arg, add_config_args, add_scenario_arg, config_from_args, parse_bus
+from sea_hil.cli import (
+    add_bus_arg,
+    add_config_args,
+    add_live_args,
+    add_scenario_arg,
+    announce_live,
+    config_from_args,
+    live_from_args,
+    parse_bus,
+)
 from sea_hil.config import CONFIG_DIR
+from sea_hil.mcap_log import McapLogger
+from sea_hil.plant import Truth
 from sea_hil.rig import VirtualRig
 from sea_hil.scenario import load_scenario
 
@@ -36,6 +47,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="stop after S seconds of wall-clock time (default: until Ctrl-C / SIGTERM)")
     parser.add_argument("--quiet", action="store_true", help="no status line, events only")
+    add_live_args(parser)
 
 
 def _status(rig: VirtualRig) -> str:
@@ -68,14 +80,28 @@ def run(args: argparse.Namespace) -> int:
         previous = signal.signal(signal.SIGTERM, on_signal)
     lines_open = False
 
+    live_settings = live_from_args(args)
+    live = None
+    if live_settings is not None:  # the rig's ground truth and events, served live (no file)
+        live = McapLogger(None, live=live_settings, metadata={"sea-hil": {"scenario": scenario.name}})
+        live.start()
+        announce_live(live.live_url)
+
     def on_event(t: float, level: str, text: str) -> None:
         nonlocal lines_open
         print(("\r\033[K" if lines_open else "") + f"[{t:9.3f} s] {level:<7} {text}", flush=True)
         lines_open = False
+        if live is not None:
+            live.event(time.time_ns(), level.upper(), text, name="virtual-rig")
+
+    def on_truth(truth: Truth) -> None:
+        if live is not None:
+            live.log("/sim/truth", time.time_ns(), truth)
 
     bus = can.Bus(interface=interface, channel=channel, bitrate=config.rig.bus.bitrate)
     rig = VirtualRig(bus, config, scenario, lockstep=args.lockstep,
-                     clock=time.monotonic if not args.lockstep else None, on_event=on_event)
+                     clock=time.monotonic if not args.lockstep else None, on_event=on_event,
+                     on_truth=on_truth)
     print(f"sea-hil sim: scenario {scenario.name!r} on {interface}:{channel} "
           f"({'lockstep' if args.lockstep else 'real time'}), axis {config.rig.bus.axis}; Ctrl-C to stop",
           flush=True)
@@ -101,6 +127,8 @@ def run(args: argparse.Namespace) -> int:
     finally:
         rig.stop()
         bus.shutdown()
+        if live is not None:
+            live.close()
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
         if lines_open:

@@ -181,29 +181,3 @@ def test_replay_keeps_recorded_timing_with_a_fake_clock(logs) -> None:
     assert replay_frames(frames, sink, speed=2.0, sleep=sleep, clock=lambda: now[0]) == 50  # type: ignore[arg-type]
     assert now[0] == pytest.approx((frames[-1].timestamp - frames[0].timestamp) / 2.0)
     assert len(sink.sent) == 50
-
-
-# --------------------------------------------------------------------- foxglove layout
-
-
-def test_foxglove_layout_panels_and_paths_match_the_log_contract() -> None:
-    from sea_hil.mcap_log import TOPICS
-
-    layout_file = Path(__file__).resolve().parent.parent / "configs" / "foxglove" / "sea-hil.json"
-    layout = json.loads(layout_file.read_text())
-
-    def leaves(node):
-        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
-
-    assert sorted(leaves(layout["layout"])) == sorted(layout["configById"])
-    kinds = {pid.split("!")[0] for pid in layout["configById"]}
-    assert {"Plot", "StateTransitions", "RosOut", "RawMessages"} <= kinds
-    for pid, cfg in layout["configById"].items():
-        values = [p["value"] for p in cfg.get("paths", [])]
-        values += [cfg["topicPath"]] if "topicPath" in cfg else []
-        for v in values:
-            topic, _, fld = v.partition(".")
-            if topic.startswith("/can/decoded/"):
-                continue
-            assert topic in TOPICS, (pid, v)
-            assert not fld or fld in TOPICS[topic].schema["properties"], (pid, v)

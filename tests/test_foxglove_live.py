@@ -1,0 +1,151 @@
+"""The live view: the log's topics over the Foxglove WebSocket protocol (issue 10, section 3).
+
+A WebSocket client of our own speaks the protocol as Foxglove and Lichtblick do (subprotocol
+``foxglove.sdk.v1``): it reads the server's ``advertise``, checks every advertised schema
+against the viewer's rules, subscribes and decodes the binary message frames
+(opcode 1: subscription id u32, log time u64, payload) and time frames (opcode 2: u64).
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import pytest
+from conftest import REALTIME_OVERRIDES, Processes, free_port, sea_hil_command, wait_for_tcp
+
+from sea_hil.foxglove_live import LiveSettings, LiveView, parse_endpoint
+from sea_hil.foxglove_rules import channel_error
+from sea_hil.mcap_log import TOPICS
+
+websockets_sync = pytest.importorskip("websockets.sync.client")
+
+SUBPROTOCOL = "foxglove.sdk.v1"
+OP_MESSAGE_DATA, OP_TIME = 1, 2
+
+
+class Client:
+    """A minimal Foxglove WebSocket client (what the viewer does, no more)."""
+
+    def __init__(self, ws) -> None:
+        self.ws = ws
+        assert ws.subprotocol == SUBPROTOCOL
+        self.channels: dict[str, dict] = {}
+        self.subscriptions: dict[int, str] = {}
+        self.times: list[int] = []
+
+    def read(self, timeout: float) -> tuple[str, int, dict] | None:
+        """Handle frames until a message on a subscribed channel arrives: (topic, log time, JSON)."""
+        deadline = time.monotonic() + timeout
+        while (remaining := deadline - time.monotonic()) > 0:
+            try:
+                frame = self.ws.recv(timeout=remaining)
+            except TimeoutError:
+                return None
+            if isinstance(frame, str):
+                msg = json.loads(frame)
+                if msg.get("op") == "advertise":
+                    for ch in msg["channels"]:
+                        self.channels[ch["topic"]] = ch
+                continue
+            if frame[0] == OP_TIME:
+                self.times.append(struct.unpack_from("<Q", frame, 1)[0])
+            elif frame[0] == OP_MESSAGE_DATA:
+                sub, log_time = struct.unpack_from("<IQ", frame, 1)
+                return self.subscriptions[sub], log_time, json.loads(frame[13:])
+        return None
+
+    def wait_for_channel(self, topic: str, timeout: float) -> dict:
+        deadline = time.monotonic() + timeout
+        while topic not in self.channels and time.monotonic() < deadline:
+            self.read(0.2)
+        assert topic in self.channels, f"{topic} not advertised; got {sorted(self.channels)}"
+        return self.channels[topic]
+
+    def subscribe(self, topic: str) -> None:
+        sub = len(self.subscriptions) + 1
+        self.subscriptions[sub] = topic
+        self.ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+            {"id": sub, "channelId": self.channels[topic]["id"]}]}))
+
+
+
+@contextmanager
+def client(url: str, timeout: float = 20.0) -> Iterator[Client]:
+    """Connect (retrying until ``timeout`` s while the server starts) and yield a client."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            connection = websockets_sync.connect(url, subprotocols=[SUBPROTOCOL], open_timeout=10)
+            break
+        except OSError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.1)
+    with connection as ws:
+        yield Client(ws)
+
+
+def test_parse_endpoint() -> None:
+    assert parse_endpoint("8765") == ("127.0.0.1", 8765)
+    assert parse_endpoint("0.0.0.0:9000") == ("0.0.0.0", 9000)
+    for bad in ("x", "127.0.0.1:", "70000"):
+        with pytest.raises(ValueError):
+            parse_endpoint(bad)
+
+
+def test_live_view_serves_json_with_the_log_schema_and_broadcasts_log_time() -> None:
+    view = LiveView(LiveSettings(port=0, decimate=2))
+    spec = TOPICS["/safety/energy"]
+    try:
+        assert view.url.startswith("ws://127.0.0.1:")
+        t0 = 1_700_000_000_000_000_000
+        view.publish("/safety/energy", spec.schema_name, spec.schema, b'{"t":0.0,"E_p":0.1}', t0)
+        with client(view.url) as c:
+            ch = c.wait_for_channel("/safety/energy", 5.0)
+            assert ch["encoding"] == "json" and ch["schemaEncoding"] == "jsonschema"
+            assert channel_error("json", ch["schemaEncoding"], ch["schema"].encode()) is None
+            c.subscribe("/safety/energy")
+            time.sleep(0.2)  # the subscription reaches the server
+            for i in range(1, 21):  # simulated time, 10 x faster than real time
+                view.publish("/safety/energy", spec.schema_name, spec.schema,
+                             json.dumps({"t": i * 0.005, "E_p": 0.1}).encode(), t0 + i * 5_000_000)
+            got = []
+            while (m := c.read(2.0)) is not None:
+                got.append(m)
+        assert [round(m[2]["t"] / 0.005) for m in got] == list(range(2, 21, 2))  # every 2nd (decimate 2)
+        assert [m[1] for m in got] == sorted(m[1] for m in got)
+        assert c.times and c.times == sorted(c.times) and c.times[-1] >= t0  # the viewer can follow
+    finally:
+        view.close()
+
+
+@pytest.mark.realtime
+def test_a_realtime_run_can_be_watched_live(processes: Processes) -> None:
+    port = free_port()
+    run = processes.start("run", sea_hil_command(
+        "run", "--realtime", "--duration", "20", "--no-log", "--quiet", "--foxglove", f"127.0.0.1:{port}",
+        *[a for o in REALTIME_OVERRIDES for a in ("--set", o)]))
+    wait_for_tcp(port, run, timeout=30.0)
+    received: list[tuple[int, float]] = []
+    with client(f"ws://127.0.0.1:{port}") as c:
+        ch = c.wait_for_channel("/safety/energy", 10.0)
+        for topic, info in c.channels.items():  # every advertised schema, by the viewer's rule
+            error = channel_error(info["encoding"], info["schemaEncoding"], info["schema"].encode())
+            assert error is None, (topic, error)
+        assert json.loads(ch["schema"]) == TOPICS["/safety/energy"].schema
+        c.subscribe("/safety/energy")
+        while len(received) < 400:
+            m = c.read(5.0)
+            assert m is not None, f"no message for 5 s after {len(received)}\n{run.output()}"
+            topic, log_time, obj = m
+            assert topic == "/safety/energy" and {"E_p", "P_act", "behaviour"} <= set(obj)
+            received.append((log_time, time.time_ns()))
+    delays = sorted((now - t) / 1e6 for t, now in received)
+    print(f"live view: {len(received)} messages, delivery delay p50 {delays[len(delays) // 2]:.2f} ms, "
+          f"max {delays[-1]:.2f} ms")  # reported, not asserted (wall-clock timing)
+    run.kill(2)  # SIGINT: the run stops
+    run.wait(timeout=30.0)
