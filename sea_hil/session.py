@@ -18,12 +18,15 @@ from pathlib import Path
 
 import can
 
-from sea_hil.clock import LockstepClock, RealTimeClock, RealtimeSettings
-from sea_hil.config import Config, dump_config
-from sea_hil.driver import BringupError, Driver, RunSummary
-from sea_hil.foxglove_live import LiveSettings
-from sea_hil.protocol import DBC_PATH
-from sea_hil.scenario import Scenario
+from sea_hil.config.loading import dump_config
+from sea_hil.config.model import Config
+from sea_hil.config.scenario import Scenario
+from sea_hil.control.reference import ReferenceTrajectory
+from sea_hil.errors import BringupError
+from sea_hil.host.clock import LockstepClock, RealTimeClock, RealtimeSettings
+from sea_hil.host.driver import Driver, RunSummary
+from sea_hil.log.live import LiveSettings
+from sea_hil.resources import DBC_PATH
 
 
 @dataclass
@@ -67,8 +70,8 @@ class RunResult:
 def _open_logger(path: Path | None, config: Config, scenario: Scenario, interface: str, channel: str,
                  clock: LockstepClock | RealTimeClock, reproducible: bool, live: LiveSettings | None):
     """Thread writer in lockstep (deterministic, no deadlines); a writer process in real time."""
-    from sea_hil.mcap_log import McapLogger
-    from sea_hil.mcap_process import ProcessMcapLogger
+    from sea_hil.log.process import ProcessMcapLogger
+    from sea_hil.log.writer import McapLogger
 
     meta = {  # the logger adds sea-hil version, git revision and the DBC's sha256
         "sea-hil": {
@@ -100,7 +103,7 @@ def _no_stopwatch() -> float:
 
 def run_session(config: Config, scenario: Scenario, options: RunOptions) -> RunResult:
     """Bring up, run and shut down one session; never leaves the amplifier enabled."""
-    from sea_hil.rig import VirtualRig
+    from sea_hil.rig.virtual_rig import VirtualRig
 
     duration = options.duration if options.duration is not None else scenario.duration
     in_process = options.bus is None
@@ -158,7 +161,8 @@ def run_session(config: Config, scenario: Scenario, options: RunOptions) -> RunR
             else:
                 rig.start()
         driver = Driver(host_bus, config, clock=clock, pump=rig.pump if (rig and lockstep) else None,
-                        logger=logger, reference=scenario.reference, channel=f"{interface}:{channel}",
+                        logger=logger, reference=ReferenceTrajectory(scenario.config.reference),
+                        channel=f"{interface}:{channel}",
                         realtime=options.realtime)
         if options.status is not None:
             status_thread = threading.Thread(target=_status_loop, args=(options.status, driver, status_stop),

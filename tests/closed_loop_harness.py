@@ -4,19 +4,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sea_hil.config import Config
-from sea_hil.controller import ControlOutput, SafetyController, Sample
-from sea_hil.plant import Plant, Truth
-from sea_hil.protocol import EncoderScale
-from sea_hil.scenario import load_scenario
-
-
-class _Env:
-    def __init__(self, scenario) -> None:
-        self.scenario = scenario
-
-    def torque(self, t: float, q: float, q_dot: float) -> float:
-        return self.scenario.external_torque(t, q, q_dot)
+from sea_hil.config.loading import load_scenario
+from sea_hil.config.model import Config
+from sea_hil.control.controller import ControlOutput, SafetyController, Sample
+from sea_hil.control.reference import ReferenceTrajectory
+from sea_hil.protocol.units import EncoderScale
+from sea_hil.rig.plant import Plant, Truth
+from sea_hil.rig.world import World
 
 
 @dataclass
@@ -33,20 +27,20 @@ def run_scenario(config: Config, name: str = "paper-pull-release", delay: int = 
     rig = config.rig
     h = rig.period
     scenario = load_scenario(name)
-    env = _Env(scenario)
+    env = World(scenario.config)
+    reference = ReferenceTrajectory(scenario.config.reference)
     plant = Plant(rig, h)
     scale = EncoderScale.from_rig(rig)
     ctrl = SafetyController(config)
-    state = scenario.initial_state(rig)
+    state = env.initial_state(rig)
     applied = 0.0  # with delay=1: the command acting during the current period
     outputs, truths = [], []
     for n in range(round(scenario.duration / h)):
         t = n * h
         truths.append(plant.truth(state, env, t))
         out = ctrl.step(Sample(t, scale.motor_counts(state.theta), scale.load_counts(state.q),
-                               reference=scenario.reference(t), latency=delay * h))
+                               reference=reference(t), latency=delay * h))
         outputs.append(out)
         state = plant.step(state, out.current if delay == 0 else applied, env, t)
         applied = out.current
-    releases = [g.release for g in scenario.config.hand.grabs] if scenario.config.hand else []
-    return Run(outputs, truths, releases)
+    return Run(outputs, truths, scenario.release_times())

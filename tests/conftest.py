@@ -28,14 +28,13 @@ from pathlib import Path
 import can
 import pytest
 
-from sea_hil.config import load_config
-from sea_hil.protocol import (
+from sea_hil.config.loading import load_config
+from sea_hil.protocol.codec import Codec, Endpoint
+from sea_hil.protocol.frames import (
     AmpCommand,
     AmpStatus,
-    Codec,
     Emergency,
     EncoderFeedback,
-    Endpoint,
     Heartbeat,
     Node,
     Payload,

@@ -1,4 +1,4 @@
-"""A synthetic sea-hil log: real protocol frames (``protocol.Codec``) + per-cycle records.
+"""A synthetic sea-hil log: real protocol frames (``Codec``) + per-cycle records.
 
 For tests of the logger and the log tools, independent of the driver and the virtual rig. The
 motion is a damped oscillation of the load after a release; the numbers are plausible, not a
@@ -12,10 +12,22 @@ from collections.abc import Collection
 from dataclasses import dataclass
 from pathlib import Path
 
-from sea_hil import protocol
-from sea_hil.controller import ControlOutput
-from sea_hil.driver import CycleTiming
-from sea_hil.mcap_log import McapLogger
+from sea_hil.control.controller import ControlOutput
+from sea_hil.host.driver import CycleTiming
+from sea_hil.log.writer import McapLogger
+from sea_hil.protocol.codec import Codec, Endpoint
+from sea_hil.protocol.frames import (
+    AmpCommand,
+    AmpState,
+    AmpStatus,
+    EncoderFeedback,
+    Heartbeat,
+    Node,
+    NodeState,
+    Payload,
+    Sync,
+)
+from sea_hil.protocol.units import EncoderScale
 
 PERIOD_NS = 5_000_000  # 200 Hz
 T0_NS = 1_700_000_000_000_000_000
@@ -40,8 +52,8 @@ def write_synthetic_log(path: Path | str, cycles: int = 400, *, drop_rx_cycles: 
     ``explain_drops``: also log a /log event saying frames are being dropped (fault injection);
     ``stop_at``: cycle at which the supervisor goes to a category 1 stop.
     """
-    codec = protocol.Codec()
-    host, enc, amp = (protocol.Endpoint(codec) for _ in range(3))
+    codec = Codec()
+    host, enc, amp = (Endpoint(codec) for _ in range(3))
     k_spring, e_max, p_max = 0.551, 0.25 if modulation else float("inf"), 0.25 if modulation else float("inf")
     lg = McapLogger(Path(path), metadata={"sea-hil": {"interface": "virtual", "channel": "synthetic",
                                                       "rate_hz": "200", "modulation": "on" if modulation
@@ -52,12 +64,12 @@ def write_synthetic_log(path: Path | str, cycles: int = 400, *, drop_rx_cycles: 
     lg.start()
     frames: list[tuple[str, int, bytes, int]] = []
 
-    def frame(direction: str, ep: protocol.Endpoint, payload: protocol.Payload, t_ns: int) -> None:
+    def frame(direction: str, ep: Endpoint, payload: Payload, t_ns: int) -> None:
         msg = ep.make(payload, timestamp=t_ns / 1e9)
         frames.append((direction, msg.arbitration_id, bytes(msg.data), t_ns))
         lg.log_frame(direction, msg, t_ns, channel="virtual:synthetic", e2e="ok" if direction == "rx" else "")
 
-    scale = protocol.EncoderScale(2000, 2000, 60 / 16)
+    scale = EncoderScale(2000, 2000, 60 / 16)
     state = "INIT"
     lg.event(T0_NS, "INFO", "synthetic run started")
     e_act = e_con = 0.0
@@ -80,24 +92,24 @@ def write_synthetic_log(path: Path | str, cycles: int = 400, *, drop_rx_cycles: 
                 lg.event(t_ns, "WARNING" if state == "STOPPING" else "INFO", f"supervisor -> {state}")
         if explain_drops and k in drop_rx_cycles and (k - 1) not in drop_rx_cycles:
             lg.event(t_ns, "WARNING", "fault injection: drop EncoderFeedback frames")
-        frame("tx", host, protocol.Sync(k), t_ns)
+        frame("tx", host, Sync(k), t_ns)
         q = 2.0 * math.exp(-t) * math.cos(4 * t)
         q_dot = -2.0 * math.exp(-t) * (math.cos(4 * t) + 4 * math.sin(4 * t))
         theta = 0.8 * q
         tau = k_spring * (theta - q)
-        fb = protocol.EncoderFeedback(k & 0xFF, scale.motor_counts(theta), scale.load_counts(q))
+        fb = EncoderFeedback(k & 0xFF, scale.motor_counts(theta), scale.load_counts(q))
         if k in drop_rx_cycles:
             enc.counters.next("EncoderFeedback")  # sent on the bus, lost before the host
         else:
             frame("rx", enc, fb, t_ns + 200_000)
         current = 0.1 * math.sin(4 * t)
-        frame("rx", amp, protocol.AmpStatus(protocol.AmpState.ENABLED, current, sync_echo=k & 0xFF,
+        frame("rx", amp, AmpStatus(AmpState.ENABLED, current, sync_echo=k & 0xFF,
                                             bus_voltage=24.0), t_ns + 250_000)
-        frame("tx", host, protocol.AmpCommand(current, True, k & 0xFF), t_ns + 1_000_000)
+        frame("tx", host, AmpCommand(current, True, k & 0xFF), t_ns + 1_000_000)
         if k % 20 == 0:
-            for ep, node, d in ((host, protocol.Node.HOST, "tx"), (enc, protocol.Node.ENCODER, "rx"),
-                                (amp, protocol.Node.AMPLIFIER, "rx")):
-                hb = protocol.Heartbeat(node, protocol.NodeState.OPERATIONAL, 1, 0, t)
+            for ep, node, d in ((host, Node.HOST, "tx"), (enc, Node.ENCODER, "rx"),
+                                (amp, Node.AMPLIFIER, "rx")):
+                hb = Heartbeat(node, NodeState.OPERATIONAL, 1, 0, t)
                 frame(d, ep, hb, t_ns + 2_000_000)
         K = 0.2755 * (0.5 if modulation and abs(q) > 1 else 1.0)
         e_p = 0.5 * K * q * q

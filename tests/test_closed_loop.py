@@ -3,7 +3,7 @@
 import pytest
 from closed_loop_harness import run_scenario
 
-from sea_hil.config import load_config
+from sea_hil.config.loading import load_config
 
 
 def _after(run, t0):

@@ -10,7 +10,10 @@ from typing import Any
 import pytest
 import yaml
 
-from sea_hil.config import CONFIG_DIR, Config, ConfigError, dump_config, load_config
+from sea_hil.config.loading import dump_config, load_config
+from sea_hil.config.model import Config
+from sea_hil.errors import ConfigError
+from sea_hil.resources import CONFIG_DIR
 
 Edit = Callable[[dict[str, Any]], None]
 

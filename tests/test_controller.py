@@ -2,8 +2,8 @@
 
 import pytest
 
-from sea_hil.config import load_config
-from sea_hil.controller import SafetyController, Sample
+from sea_hil.config.loading import load_config
+from sea_hil.control.controller import SafetyController, Sample
 
 
 def test_step_record_and_stop():

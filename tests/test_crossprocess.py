@@ -15,8 +15,8 @@ import subprocess
 
 import pytest
 
-from sea_hil.config import load_config
-from sea_hil.protocol import AmpCommand, AmpFault, AmpState, Emergency, ErrorCode, Node
+from sea_hil.config.loading import load_config
+from sea_hil.protocol.frames import AmpCommand, AmpFault, AmpState, Emergency, ErrorCode, Node
 
 pytestmark = [pytest.mark.slow, pytest.mark.realtime]
 

@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sea_hil.config import Config, load_config
-from sea_hil.logtools.reader import LOG_TIME, Log
-from sea_hil.scenario import load_scenario, scenario_from_mapping
+from sea_hil.config.loading import load_config, load_scenario, scenario_from_mapping
+from sea_hil.config.model import Config
+from sea_hil.log.reader import LOG_TIME, Log
 from sea_hil.session import RunOptions, run_session
 
 FAULT_AT = 0.5  # s, when each injected fault starts
@@ -152,7 +152,7 @@ def test_stuck_load_encoder_is_caught_by_the_momentum_check_while_the_hand_pulls
     """A stuck load encoder gives a spring torque the flywheel does not feel (eq. 3)."""
     import yaml
 
-    from sea_hil.config import CONFIG_DIR
+    from sea_hil.resources import CONFIG_DIR
 
     data = yaml.safe_load((CONFIG_DIR / "scenarios" / "paper-pull-release.yaml").read_text())
     data.update(duration=3.0, faults=[{"kind": "encoder_stuck", "node": "encoder", "encoder": "load",
@@ -187,7 +187,7 @@ def test_feedback_loss_bridges_max_missed_samples_then_stops(tmp_path):
 def test_injected_active_behaviour_runs_a_strictly_dissipative_stop_then_torque_off(tmp_path, monkeypatch):
     import dataclasses
 
-    from sea_hil import controller as controller_module
+    from sea_hil.control import controller as controller_module
 
     original = controller_module.SafetyController.step
 

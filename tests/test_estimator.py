@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from sea_hil.config import load_config
-from sea_hil.estimator import StateEstimator, velocity_delay
+from sea_hil.config.loading import load_config
+from sea_hil.control.estimator import StateEstimator, velocity_delay
 
 CFG = load_config()
 

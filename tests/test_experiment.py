@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from sea_hil.cli import main
-from sea_hil.config import load_config
-from sea_hil.logtools.reader import Log
+from sea_hil.config.loading import load_config
+from sea_hil.log.reader import Log
 
 
 def test_paper_experiment_reproduces_the_qualitative_claims(tmp_path, capsys):

@@ -17,9 +17,9 @@ from contextlib import contextmanager
 import pytest
 from conftest import REALTIME_OVERRIDES, Processes, free_port, sea_hil_command, wait_for_tcp
 
-from sea_hil.foxglove_live import LiveSettings, LiveView, parse_endpoint
-from sea_hil.foxglove_rules import channel_error
-from sea_hil.mcap_log import TOPICS
+from sea_hil.log.contract import TOPICS
+from sea_hil.log.live import LiveSettings, LiveView, parse_endpoint
+from sea_hil.log.viewer_rules import channel_error
 
 websockets_sync = pytest.importorskip("websockets.sync.client")
 

@@ -18,9 +18,9 @@ import cantools
 import pytest
 from mcap.reader import make_reader
 
-from sea_hil import protocol
-from sea_hil.config import load_config
-from sea_hil.foxglove_rules import (
+from sea_hil.config.loading import load_config, load_scenario
+from sea_hil.log.contract import PERMISSIVE, TOPICS, decoded_topic_spec, nullable
+from sea_hil.log.viewer_rules import (
     PLOTTABLE_TYPES,
     ViewerRuleError,
     channel_error,
@@ -29,8 +29,7 @@ from sea_hil.foxglove_rules import (
     parse_message_path,
     schema_error,
 )
-from sea_hil.mcap_log import PERMISSIVE, TOPICS, decoded_topic_spec, nullable
-from sea_hil.scenario import load_scenario
+from sea_hil.resources import DBC_PATH
 from sea_hil.session import RunOptions, run_session
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -103,7 +102,7 @@ def test_message_paths_the_grammar_rejects(path: str) -> None:
 
 
 def _every_spec():
-    db = cantools.database.load_file(str(protocol.DBC_PATH))
+    db = cantools.database.load_file(str(DBC_PATH))
     specs = [(topic, spec) for topic, spec in TOPICS.items()] + [("<other topics>", PERMISSIVE)]
     specs += [(f"/can/decoded/{m.name}", decoded_topic_spec(m)) for m in db.messages]
     return specs
@@ -120,7 +119,7 @@ def test_every_schema_the_logger_can_write_is_accepted_by_the_viewer(topic, spec
 
 
 def test_value_table_signals_are_strings_and_reason_code_an_integer() -> None:
-    db = cantools.database.load_file(str(protocol.DBC_PATH))
+    db = cantools.database.load_file(str(DBC_PATH))
     for m in db.messages:
         props = decoded_topic_spec(m).schema["properties"]
         for sig in m.signals:
@@ -271,7 +270,7 @@ def test_the_documented_field_tables_match_the_schemas() -> None:
         assert topic in rows, f"docs/foxglove.md has no row for {topic}"
         assert rows[topic] == set(spec.schema["properties"]), topic
     decoded = rows["/can/decoded/<DbcName>"]
-    db = cantools.database.load_file(str(protocol.DBC_PATH))
+    db = cantools.database.load_file(str(DBC_PATH))
     fixed = set(decoded_topic_spec(db.get_message_by_name("AmpStatus")).schema["properties"])
     fixed -= {s.name for s in db.get_message_by_name("AmpStatus").signals}
     fixed -= {f"{s.name}_value" for s in db.get_message_by_name("AmpStatus").signals}

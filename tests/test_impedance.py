@@ -6,8 +6,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from sea_hil.config import ConfigError, load_config
-from sea_hil.impedance import (
+from sea_hil.config.loading import load_config
+from sea_hil.control.impedance import (
     ImpedanceLaw,
     impedance_torque,
     limited_damping,
@@ -16,6 +16,7 @@ from sea_hil.impedance import (
     nominal_damping,
     virtual_energy,
 )
+from sea_hil.errors import ConfigError
 
 K_NOM, E_MAX, P_MAX, M = 0.2755, 0.25, 0.25, 1.37e-3
 

@@ -25,8 +25,9 @@ from mcap.reader import make_reader
 
 from sea_hil import __version__
 from sea_hil.cli import main as sea_hil_main
-from sea_hil.config import Config, load_config
-from sea_hil.mcap_log import value_schema
+from sea_hil.config.loading import load_config
+from sea_hil.config.model import Config
+from sea_hil.log.contract import value_schema
 from sea_hil.session import RunOptions, RunResult, run_session
 
 DBC_FILE = Path(__file__).resolve().parents[1] / "firmware_protocol" / "sea_rig.dbc"
@@ -60,7 +61,7 @@ class LoggedRun:
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory) -> LoggedRun:
-    from sea_hil.scenario import load_scenario
+    from sea_hil.config.loading import load_scenario
 
     on_bus: list[tuple[int, bytes]] = []
     original_send = can.interfaces.virtual.VirtualBus.send

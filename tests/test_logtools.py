@@ -13,11 +13,11 @@ import pytest
 from synthetic_log import write_synthetic_log
 
 from sea_hil.cli import main
-from sea_hil.logtools import read_arrays, read_topic
-from sea_hil.logtools.export import load_frames
-from sea_hil.logtools.inspect import analyse
-from sea_hil.logtools.plot import plot_log
-from sea_hil.logtools.replay import replay_frames
+from sea_hil.log.export import load_frames
+from sea_hil.log.inspect import analyse
+from sea_hil.log.plot import plot_log
+from sea_hil.log.reader import read_arrays, read_topic
+from sea_hil.log.replay import replay_frames
 
 
 @pytest.fixture(scope="module")

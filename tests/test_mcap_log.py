@@ -18,11 +18,15 @@ import pytest
 from mcap.reader import make_reader
 from synthetic_log import write_synthetic_log
 
-from sea_hil import __version__, protocol
-from sea_hil.logtools import Log
-from sea_hil.logtools.inspect import analyse
-from sea_hil.logtools.recover import recover
-from sea_hil.mcap_log import STATS_METADATA, McapLogger, to_jsonable, value_schema
+from sea_hil import __version__
+from sea_hil.log.contract import STATS_METADATA, to_jsonable, value_schema
+from sea_hil.log.inspect import analyse
+from sea_hil.log.reader import Log
+from sea_hil.log.recover import recover
+from sea_hil.log.writer import McapLogger
+from sea_hil.protocol.codec import Codec
+from sea_hil.protocol.frames import AmpState
+from sea_hil.resources import DBC_PATH
 
 CYCLES = 300
 PER_CYCLE = ("/sea/state", "/safety/impedance", "/safety/energy", "/loop/timing", "/sim/truth")
@@ -104,7 +108,7 @@ def test_log_is_foxglove_log(run) -> None:
 
 
 def test_decoded_topics_equal_an_independent_cantools_decode(run) -> None:
-    db = cantools.database.load_file(str(protocol.DBC_PATH))
+    db = cantools.database.load_file(str(DBC_PATH))
     log = Log(run.path)
     expected: dict[str, list[dict]] = {}
     for direction in ("rx", "tx"):
@@ -129,12 +133,12 @@ def test_metadata_and_attachments(run) -> None:
     log = Log(run.path)
     meta = log.metadata["sea-hil"]
     assert meta["version"] == __version__
-    assert meta["dbc_sha256"] == protocol.Codec().sha256
+    assert meta["dbc_sha256"] == Codec().sha256
     assert meta["interface"] == "virtual" and meta["rate_hz"] == "200"
     assert "git_revision" in meta
     assert log.metadata[STATS_METADATA]["dropped"] == "0"
     names = {a.name: a for a in log.scan.attachments}
-    assert names["sea_rig.dbc"].data == protocol.DBC_PATH.read_bytes()
+    assert names["sea_rig.dbc"].data == DBC_PATH.read_bytes()
     assert names["config.yaml"].media_type == "application/yaml"
 
 
@@ -174,14 +178,14 @@ def test_close_is_idempotent_and_bad_records_do_not_stop_the_log(tmp_path: Path)
 
 
 def test_to_jsonable_enums_and_nonfinite() -> None:
-    assert to_jsonable(protocol.AmpState.ENABLED) == "ENABLED"
+    assert to_jsonable(AmpState.ENABLED) == "ENABLED"
     assert to_jsonable({"a": float("-inf"), "b": (1, 2)}) == {"a": None, "b": [1, 2]}
 
 
 CHILD = r"""
 import sys, time
 from pathlib import Path
-from sea_hil.mcap_log import McapLogger
+from sea_hil.log.writer import McapLogger
 lg = McapLogger(Path(sys.argv[1]), flush_interval=0.05)
 lg.start()
 seq, reported, deadline = 0, -1, time.monotonic() + 20
@@ -238,7 +242,7 @@ def test_kill_9_then_recover_returns_everything_up_to_the_last_flushed_chunk(tmp
 
 def test_recover_refuses_to_overwrite(tmp_path: Path) -> None:
     run = write_synthetic_log(tmp_path / "r.mcap", 20)
-    from sea_hil.logtools.reader import LogError
+    from sea_hil.errors import LogError
 
     taken = tmp_path / "taken.mcap"
     taken.write_bytes(b"keep me")

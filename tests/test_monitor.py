@@ -2,8 +2,8 @@
 
 import math
 
-from sea_hil.config import load_config
-from sea_hil.monitor import ACTIVE, CONSERVATIVE, DISSIPATIVE, EnergyMonitor, storage
+from sea_hil.config.loading import load_config
+from sea_hil.safety.energy_monitor import ACTIVE, CONSERVATIVE, DISSIPATIVE, EnergyMonitor, storage
 
 CFG = load_config()
 B, k, h = CFG.rig.plant.motor_inertia, CFG.rig.plant.spring_stiffness, CFG.rig.period

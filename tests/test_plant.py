@@ -8,8 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from sea_hil.config import RigConfig, load_config
-from sea_hil.plant import (
+from sea_hil.config.loading import load_config
+from sea_hil.config.model import RigConfig
+from sea_hil.rig.plant import (
     NO_EXTERNAL,
     EncoderModel,
     Plant,

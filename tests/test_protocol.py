@@ -14,10 +14,11 @@ from crc import Calculator, Crc8
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sea_hil.config import load_config
-from sea_hil.frames import example_cycle
-from sea_hil.protocol import (
-    DBC_PATH,
+from sea_hil.config.loading import load_config
+from sea_hil.protocol.codec import Codec, Endpoint
+from sea_hil.protocol.e2e import CounterMonitor, crc8_sae_j1850, e2e_crc
+from sea_hil.protocol.examples import example_cycle
+from sea_hil.protocol.frames import (
     EMERGENCY_NAMES,
     Ack,
     AckedMessage,
@@ -26,15 +27,10 @@ from sea_hil.protocol import (
     AmpFault,
     AmpState,
     AmpStatus,
-    Codec,
     Configure,
-    CounterMonitor,
     CounterVerdict,
-    CountUnwrapper,
     Emergency,
     EncoderFeedback,
-    EncoderScale,
-    Endpoint,
     ErrorCode,
     FaultReset,
     Heartbeat,
@@ -45,10 +41,10 @@ from sea_hil.protocol import (
     Rejected,
     RejectReason,
     Sync,
-    crc8_sae_j1850,
     dbc_name,
-    e2e_crc,
 )
+from sea_hil.protocol.units import CountUnwrapper, EncoderScale
+from sea_hil.resources import DBC_PATH
 
 CODEC = Codec()
 MODULO = CODEC.counts_modulo

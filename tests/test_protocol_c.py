@@ -14,17 +14,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sea_hil.config import load_config
-from sea_hil.frames import example_cycle
-from sea_hil.protocol import (
-    DBC_PATH,
-    Codec,
-    CounterMonitor,
-    EncoderScale,
-    Received,
-    crc8_sae_j1850,
-    e2e_crc,
-)
+from sea_hil.config.loading import load_config
+from sea_hil.protocol.codec import Codec
+from sea_hil.protocol.e2e import CounterMonitor, crc8_sae_j1850, e2e_crc
+from sea_hil.protocol.examples import example_cycle
+from sea_hil.protocol.frames import Received
+from sea_hil.protocol.units import EncoderScale
+from sea_hil.resources import DBC_PATH
 
 ROOT = Path(__file__).resolve().parent.parent
 C_DIR = ROOT / "firmware_protocol" / "c"

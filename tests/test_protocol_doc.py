@@ -7,9 +7,12 @@ from pathlib import Path
 
 import pytest
 
-from sea_hil.config import load_config
-from sea_hil.frames import example_cycle
-from sea_hil.protocol import DBC_PATH, Codec, EncoderScale, Payload, Received
+from sea_hil.config.loading import load_config
+from sea_hil.protocol.codec import Codec
+from sea_hil.protocol.examples import example_cycle
+from sea_hil.protocol.frames import Payload, Received
+from sea_hil.protocol.units import EncoderScale
+from sea_hil.resources import DBC_PATH
 
 DOC = DBC_PATH.parent / "PROTOCOL.md"
 CODEC = Codec()

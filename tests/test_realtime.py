@@ -17,11 +17,11 @@ import can.interfaces.virtual
 import pytest
 from conftest import REALTIME_OVERRIDES
 
-from sea_hil.config import load_config
-from sea_hil.controller import SafetyController
-from sea_hil.logtools.reader import LOG_TIME, Log
-from sea_hil.protocol import AmpCommand, Codec, Received
-from sea_hil.scenario import load_scenario
+from sea_hil.config.loading import load_config, load_scenario
+from sea_hil.control.controller import SafetyController
+from sea_hil.log.reader import LOG_TIME, Log
+from sea_hil.protocol.codec import Codec
+from sea_hil.protocol.frames import AmpCommand, Received
 from sea_hil.session import RunOptions, run_session
 
 pytestmark = pytest.mark.realtime

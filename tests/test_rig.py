@@ -9,20 +9,18 @@ import can
 import pytest
 from conftest import feedback_echoes
 
-from sea_hil.config import load_config
-from sea_hil.protocol import (
+from sea_hil.config.loading import load_config, load_scenario, scenario_from_mapping
+from sea_hil.protocol.codec import Codec, Endpoint
+from sea_hil.protocol.frames import (
     Ack,
     AckResult,
     AmpCommand,
     AmpFault,
     AmpState,
     AmpStatus,
-    Codec,
     Configure,
     Emergency,
     EncoderFeedback,
-    EncoderScale,
-    Endpoint,
     ErrorCode,
     FaultReset,
     Heartbeat,
@@ -33,8 +31,9 @@ from sea_hil.protocol import (
     RejectReason,
     Sync,
 )
-from sea_hil.rig import VirtualRig
-from sea_hil.scenario import load_scenario, scenario_from_mapping
+from sea_hil.protocol.units import EncoderScale
+from sea_hil.rig.virtual_rig import VirtualRig
+from sea_hil.rig.world import World
 
 _channels = itertools.count()
 
@@ -50,11 +49,13 @@ class Host:
         self.rig_bus = can.Bus(interface="virtual", channel=ch)
         if isinstance(scenario, str):
             sc = load_scenario(scenario)
+            w = World(sc.config)
             if faults or scenario_over:
-                init = sc.initial_state(self.config.rig)
+                init = w.initial_state(self.config.rig)
                 data = {"duration": sc.duration, "initial_state": {"q": init.q, "theta": init.theta},
                         "faults": list(faults), **scenario_over}
                 sc = scenario_from_mapping(scenario, data)
+                w = World(sc.config)
         else:
             sc = scenario
         self.events: list[tuple[float, str, str]] = []

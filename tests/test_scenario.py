@@ -7,10 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from sea_hil.config import CONFIG_DIR, ConfigError, load_config
-from sea_hil.plant import Plant, PlantState, max_contact_stiffness
-from sea_hil.reference import REGULATION
-from sea_hil.scenario import FaultKind, list_scenarios, load_scenario, scenario_from_mapping
+from sea_hil.config.loading import list_scenarios, load_config, load_scenario, scenario_from_mapping
+from sea_hil.config.scenario import FaultKind
+from sea_hil.control.reference import REGULATION, ReferenceTrajectory
+from sea_hil.errors import ConfigError
+from sea_hil.resources import CONFIG_DIR
+from sea_hil.rig.plant import Plant, PlantState, max_contact_stiffness
+from sea_hil.rig.world import World
 
 REQUIRED = {"paper-pull-release", "paper-pull-release-4rad", "free-release", "collision", "impulse"}
 
@@ -25,9 +28,10 @@ def test_shipped_scenarios_load_and_fit_the_plant(rig):
     assert names >= REQUIRED
     for name in names:
         sc = load_scenario(name)
-        sc.check(rig)
+        w = World(sc.config)
+        w.check(rig)
         assert sc.duration > 0.0 and sc.name == name
-        assert isinstance(sc.initial_state(rig), PlantState)
+        assert isinstance(w.initial_state(rig), PlantState)
 
 
 def test_name_or_path(tmp_path):
@@ -39,13 +43,14 @@ def test_name_or_path(tmp_path):
 
 def _hold_position(sc, t, stiffness_to_ground):
     """Static q where the hand balances a spring K to the origin (the rendered stiffness)."""
-    w, p, _ = sc.hand_position(t)
-    k_h = sc.config.hand.stiffness * w
+    weight, p, _ = World(sc.config).hand_position(t)
+    k_h = sc.config.hand.stiffness * weight
     return k_h * p / (k_h + stiffness_to_ground)
 
 
 def test_paper_pull_release_timeline(rig):
     sc = load_scenario("paper-pull-release")
+    w = World(sc.config)
     K = 0.5 * rig.plant.spring_stiffness  # the controller's nominal K = k/2
     # "approx. +-2 rad", storing the paper's ~0.7 J (0.66 Nm) against K = k/2 without modulation
     for t, sign in ((4.4, 1.0), (9.6, -1.0)):
@@ -53,26 +58,27 @@ def test_paper_pull_release_timeline(rig):
         assert sign * q == pytest.approx(2.2, abs=0.25)
         assert 0.5 * K * q * q == pytest.approx(0.7, abs=0.05)
         assert K * abs(q) == pytest.approx(0.66, abs=0.05)
-    assert sc.hand_position(4.52) is None and sc.hand_position(9.72) is None
-    assert sc.hand_position(0.5) is None and sc.hand_position(12.0) is None
+    assert w.hand_position(4.52) is None and w.hand_position(9.72) is None
+    assert w.hand_position(0.5) is None and w.hand_position(12.0) is None
     # the hand pulls against K = k/2 with about K * 2 rad (paper: 0.66 Nm without modulation)
     q_hold = _hold_position(sc, 4.4, K)
-    assert sc.external_torque(4.4, q_hold, 0.0) == pytest.approx(K * q_hold, rel=1e-9)
-    assert sc.external_torque(4.6, q_hold, 0.0) == 0.0
+    assert w.external_torque(4.4, q_hold, 0.0) == pytest.approx(K * q_hold, rel=1e-9)
+    assert w.external_torque(4.6, q_hold, 0.0) == 0.0
     four = load_scenario("paper-pull-release-4rad")
     assert _hold_position(four, 4.4, K) == pytest.approx(_hold_position(sc, 4.4, K))
     assert _hold_position(four, 19.0, K) == pytest.approx(3.85, abs=0.15)  # "almost 4 rad"
     assert _hold_position(four, 24.0, K) == pytest.approx(-3.85, abs=0.15)
-    assert four.hand_position(14.9) is None and four.hand_position(25.0) is None
+    assert World(four.config).hand_position(14.9) is None and World(four.config).hand_position(25.0) is None
 
 
 def test_hand_moves_the_free_plant_without_jerks(rig):
     sc = load_scenario("paper-pull-release")
+    w = World(sc.config)
     plant = Plant(rig, rig.period)
-    s = sc.initial_state(rig)
+    s = w.initial_state(rig)
     peak = 0.0
     for i in range(round(4.4 / plant.dt)):
-        s = plant.step(s, 0.0, sc, i * plant.dt)
+        s = plant.step(s, 0.0, w, i * plant.dt)
         peak = max(peak, abs(s.q_dot))
     assert s.q == pytest.approx(sc.config.hand.grabs[0].target, abs=0.01)
     assert peak < 5.0  # smooth hand path (2.3 rad in 1.5 s, peak 2.46 * 2.3 / 1.5 = 3.8 rad/s)
@@ -80,45 +86,50 @@ def test_hand_moves_the_free_plant_without_jerks(rig):
 
 def test_free_release_starts_displaced_without_hand(rig):
     sc = load_scenario("free-release")
-    s = sc.initial_state(rig)
+    w = World(sc.config)
+    s = w.initial_state(rig)
     assert s.q != 0.0 and s.q_dot == 0.0
     for t in np.linspace(0.0, sc.duration, 50):
-        assert sc.external_torque(float(t), s.q, 0.3) == 0.0
+        assert w.external_torque(float(t), s.q, 0.3) == 0.0
 
 
 def test_wall_pushes_only_when_penetrated(rig):
     sc = load_scenario("collision")
+    w = World(sc.config)
     wall = sc.config.walls[0]
-    assert sc.wall_torque(wall.position - 0.01, 2.0) == 0.0
-    assert sc.wall_torque(wall.position + 0.1, 0.0) == pytest.approx(-wall.stiffness * 0.1)
-    assert sc.wall_torque(wall.position + 0.01, -50.0) == 0.0  # leaving fast: no pull
+    assert w.wall_torque(wall.position - 0.01, 2.0) == 0.0
+    assert w.wall_torque(wall.position + 0.1, 0.0) == pytest.approx(-wall.stiffness * 0.1)
+    assert w.wall_torque(wall.position + 0.01, -50.0) == 0.0  # leaving fast: no pull
     # the reference goes beyond the wall, so a tracking load hits it
-    assert max(sc.reference(t).q for t in np.linspace(0, sc.duration, 200)) > wall.position
+    reference = ReferenceTrajectory(sc.config.reference)
+    assert max(reference(t).q for t in np.linspace(0, sc.duration, 200)) > wall.position
 
 
 def test_impulse_has_the_analytic_angular_impulse():
     sc = load_scenario("impulse")
+    w = World(sc.config)
     p = sc.config.pulses[0]
     t = np.linspace(p.start - 0.01, p.start + p.duration + 0.01, 200001)
-    tau = np.array([sc.external_torque(float(x), 0.0, 0.0) for x in t])
+    tau = np.array([w.external_torque(float(x), 0.0, 0.0) for x in t])
     assert np.trapezoid(tau, t) == pytest.approx(2.0 / math.pi * p.torque * p.duration, rel=1e-4)
 
 
 def test_reference_is_c4_and_consistent():
     sc = load_scenario("collision")
-    assert load_scenario("impulse").reference(1.0) is REGULATION
+    assert ReferenceTrajectory(load_scenario("impulse").config.reference)(1.0) is REGULATION
+    reference = ReferenceTrajectory(sc.config.reference)
     moves = sc.config.reference.moves
-    assert sc.reference(0.0).q == 0.0
-    assert sc.reference(moves[0].start + moves[0].duration + 0.01).q == pytest.approx(moves[0].to)
+    assert reference(0.0).q == 0.0
+    assert reference(moves[0].start + moves[0].duration + 0.01).q == pytest.approx(moves[0].to)
     h = 1e-5
     for t in np.linspace(1.01, 1.99, 13):
-        r, a, b = sc.reference(t), sc.reference(t - h), sc.reference(t + h)
+        r, a, b = reference(t), reference(t - h), reference(t + h)
         assert r.q_dot == pytest.approx((b.q - a.q) / (2 * h), rel=1e-5, abs=1e-6)
         assert r.q_ddot == pytest.approx((b.q_dot - a.q_dot) / (2 * h), rel=1e-5, abs=1e-5)
         assert r.q_dddot == pytest.approx((b.q_ddot - a.q_ddot) / (2 * h), rel=1e-5, abs=1e-4)
         assert r.q_ddddot == pytest.approx((b.q_dddot - a.q_dddot) / (2 * h), rel=1e-4, abs=1e-2)
     for edge in (moves[0].start, moves[0].start + moves[0].duration):
-        r = sc.reference(edge)
+        r = reference(edge)
         assert abs(r.q_dot) + abs(r.q_ddot) + abs(r.q_dddot) + abs(r.q_ddddot) < 1e-9
 
 
@@ -126,14 +137,15 @@ def test_sine_reference():
     sc = scenario_from_mapping("s", {"duration": 1.0, "reference": {"sine_amplitude": 0.5,
                                                                      "sine_frequency": 2.0}})
     w = 4 * math.pi
-    r = sc.reference(0.1)
+    r = ReferenceTrajectory(sc.config.reference)(0.1)
     assert r.q == pytest.approx(0.5 * math.sin(w * 0.1))
     assert r.q_ddddot == pytest.approx(0.5 * w ** 4 * math.sin(w * 0.1))
 
 
 def test_initial_spring_torque(rig):
     sc = scenario_from_mapping("s", {"duration": 1.0, "initial_state": {"q": 1.0, "spring_torque": -0.2}})
-    s = sc.initial_state(rig)
+    w = World(sc.config)
+    s = w.initial_state(rig)
     assert rig.plant.spring_stiffness * (s.theta - s.q) == pytest.approx(-0.2)
 
 
@@ -173,10 +185,10 @@ def test_contact_too_stiff_for_the_integrator_is_refused(rig):
     coarse = dataclasses.replace(rig, plant=dataclasses.replace(rig.plant, integration_step=1e-3))
     k = max_contact_stiffness(coarse)
     ok = scenario_from_mapping("s", {"duration": 1.0, "walls": [{"position": 0.0, "stiffness": 0.9 * k}]})
-    ok.check(coarse)
+    World(ok.config).check(coarse)
     bad = scenario_from_mapping("s", {"duration": 1.0, "walls": [{"position": 0.0, "stiffness": 1.1 * k}]})
     with pytest.raises(ConfigError, match="too stiff") as exc:
-        bad.check(coarse)
+        World(bad.config).check(coarse)
     assert exc.value.key == "walls[0].stiffness"
 
 

@@ -9,9 +9,9 @@ import time
 import can
 from conftest import feedback_echoes
 
-from sea_hil.config import load_config
-from sea_hil.protocol import Codec, Endpoint
-from sea_hil.sim_cli import configure_parser, run
+from sea_hil.cli.sim import configure_parser, run
+from sea_hil.config.loading import load_config
+from sea_hil.protocol.codec import Codec, Endpoint
 
 
 def _args(*argv: str) -> argparse.Namespace:
@@ -57,7 +57,7 @@ def test_sim_answers_sync_in_lockstep():
 def test_bad_override_is_a_config_error():
     import pytest
 
-    from sea_hil.config import ConfigError
+    from sea_hil.errors import ConfigError
 
     with pytest.raises(ConfigError, match="noise_counts"):
         run(_args("--bus", "virtual:x", "--duration", "0.1", "--set", "rig.encoders.noise_counts=-1"))

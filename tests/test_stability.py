@@ -4,9 +4,10 @@ import math
 
 import pytest
 
-from sea_hil.config import ConfigError, load_config
-from sea_hil.controller import SafetyController
-from sea_hil.stability import analyse, check_stability
+from sea_hil.config.loading import load_config
+from sea_hil.control.controller import SafetyController
+from sea_hil.control.stability import analyse, check_stability
+from sea_hil.errors import ConfigError
 
 
 def test_defaults_accepted_with_margin():

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from sea_hil.config import load_config
-from sea_hil.supervisor import STOP_CATEGORY, Observation, Reason, State, Supervisor
+from sea_hil.config.loading import load_config
+from sea_hil.safety.supervisor import STOP_CATEGORY, Observation, Reason, State, Supervisor
 
 HEARTBEAT = 0.1
 

@@ -2,8 +2,8 @@
 
 import pytest
 
-from sea_hil.config import load_config
-from sea_hil.torque_control import TorqueController
+from sea_hil.config.loading import load_config
+from sea_hil.control.torque_loop import TorqueController
 
 CFG = load_config()
 P = CFG.rig.plant

@@ -32,10 +32,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_busload import bus_load
 from bench_profile import profiled, summarise
 
-from sea_hil.clock import RealTimeClock
-from sea_hil.config import Config, load_config
-from sea_hil.driver import percentiles
-from sea_hil.scenario import load_scenario
+from sea_hil.config.loading import load_config, load_scenario
+from sea_hil.config.model import Config
+from sea_hil.host.clock import RealTimeClock
+from sea_hil.host.driver import percentiles
 from sea_hil.session import RunOptions, RunResult, run_session
 
 RATES = (200.0, 1000.0)

@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import Any
 
-from sea_hil.protocol import Codec
+from sea_hil.protocol.codec import Codec
 
 #: bits of a classic base-format frame outside the data field: SOF 1, ID 11, RTR 1, IDE 1, r0 1,
 #: DLC 4, CRC 15, CRC delimiter 1, ACK slot 1, ACK delimiter 1, EOF 7, interframe space 3

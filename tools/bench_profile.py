@@ -19,15 +19,13 @@ CONTROL_THREAD = "sea-hil-control"
 
 #: (group, path fragments); the first match wins, so the order matters
 GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("codec", ("sea_hil/protocol.py", "/cantools/", "/crc/", "/bitstruct/")),
-    ("controller", ("sea_hil/controller.py", "sea_hil/estimator.py", "sea_hil/impedance.py",
-                    "sea_hil/torque_control.py", "sea_hil/monitor.py", "sea_hil/plausibility.py",
-                    "sea_hil/reference.py")),
-    ("plant", ("sea_hil/plant.py", "sea_hil/rig.py", "sea_hil/scenario.py")),
-    ("logging", ("sea_hil/mcap_log.py",)),
+    ("codec", ("sea_hil/protocol/", "/cantools/", "/crc/", "/bitstruct/")),
+    ("controller", ("sea_hil/control/", "sea_hil/safety/energy_monitor.py", "sea_hil/safety/plausibility.py")),
+    ("plant", ("sea_hil/rig/",)),
+    ("logging", ("sea_hil/log/",)),
     ("bus", ("/can/", "copy.py", "queue.py", "threading.py")),
-    ("supervisor", ("sea_hil/supervisor.py",)),
-    ("driver", ("sea_hil/driver.py", "sea_hil/clock.py")),
+    ("supervisor", ("sea_hil/safety/supervisor.py",)),
+    ("driver", ("sea_hil/host/",)),
     ("numpy", ("/numpy/",)),
 )
 
@@ -101,8 +99,8 @@ def summarise(stats: pstats.Stats, cycles: int, top: int = 10) -> dict[str, Any]
 
 def _entry_points(rows: list[dict[str, Any]], cycles: int) -> list[dict[str, Any]]:
     """Inclusive time of the entry point of each subsystem on the control thread."""
-    wanted = ("sea_hil/driver.py", "sea_hil/controller.py", "sea_hil/supervisor.py", "sea_hil/rig.py",
-              "sea_hil/protocol.py", "sea_hil/mcap_log.py", "can/interfaces/virtual.py")
+    wanted = ("sea_hil/host/", "sea_hil/control/", "sea_hil/safety/", "sea_hil/rig/",
+              "sea_hil/protocol/", "sea_hil/log/", "can/interfaces/virtual.py")
     names = ("(_step)", "(step)", "(pump)", "(make)", "(receive)", "(log)", "(log_frame)", "(send)",
              "(_recv_internal)")
     out = [dict(function=r["function"], cum_s=r["cum_s"], calls=r["calls"],

@@ -1,0 +1,73 @@
+"""Argument helpers every verb shares, in one place (as python-can's ``can/cli.py``)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from sea_hil.config.loading import load_config
+from sea_hil.config.model import Config
+from sea_hil.errors import ConfigError
+from sea_hil.log.live import LiveSettings, parse_endpoint
+from sea_hil.resources import CONFIG_DIR
+
+
+def add_config_args(parser: argparse.ArgumentParser) -> None:
+    """``--config-dir`` and repeatable ``--set key.path=value``."""
+    parser.add_argument("--config-dir", type=Path, default=CONFIG_DIR,
+                        help="directory with rig.yaml, controller.yaml, supervisor.yaml "
+                             "(default: %(default)s)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a config value, e.g. --set rig.plant.friction.load_viscous=0")
+
+
+def add_scenario_arg(parser: argparse.ArgumentParser, default: str | None = None) -> None:
+    """``--scenario NAME`` (configs/scenarios/NAME.yaml) or a path."""
+    parser.add_argument("--scenario", default=default,
+                        help="scenario name in configs/scenarios/ or a path to a scenario YAML")
+
+
+def add_bus_arg(parser: argparse.ArgumentParser, help_text: str) -> None:
+    """``--bus INTERFACE:CHANNEL`` (split at the first colon)."""
+    parser.add_argument("--bus", default=None, metavar="INTERFACE:CHANNEL", help=help_text)
+
+
+def add_live_args(parser: argparse.ArgumentParser) -> None:
+    """``--foxglove [HOST:]PORT`` and ``--foxglove-decimate N``: serve the log's topics live."""
+    parser.add_argument("--foxglove", metavar="[HOST:]PORT", default=None,
+                        help="serve the run live over the Foxglove WebSocket protocol (binds 127.0.0.1 "
+                             "unless HOST is given; port 0 picks a free one); in Foxglove: Open connection "
+                             "-> Foxglove WebSocket -> ws://127.0.0.1:PORT")
+    parser.add_argument("--foxglove-decimate", type=int, default=1, metavar="N",
+                        help="send every N-th per-cycle and frame message to the viewer (default 1; the "
+                             "log file keeps all)")
+
+
+def live_from_args(args: argparse.Namespace) -> LiveSettings | None:
+    """The live-view settings of ``--foxglove`` (None without it)."""
+    if args.foxglove is None:
+        return None
+    try:
+        host, port = parse_endpoint(args.foxglove)
+        return LiveSettings(port=port, host=host, decimate=args.foxglove_decimate)
+    except ValueError as exc:
+        raise ConfigError("--foxglove", args.foxglove, str(exc)) from None
+
+
+def announce_live(url: str) -> None:
+    """Tell the user where the live view is."""
+    print(f"Foxglove live view: {url} (Open connection -> Foxglove WebSocket)", file=sys.stderr, flush=True)
+
+
+def parse_bus(text: str) -> tuple[str, str]:
+    """``socketcan:vcan0`` -> ('socketcan', 'vcan0'); ``remote:ws://h:1/`` keeps the rest intact."""
+    interface, sep, channel = text.partition(":")
+    if not sep or not interface or not channel:
+        raise ConfigError("--bus", text, "expected INTERFACE:CHANNEL, e.g. virtual:sea-hil or socketcan:can0")
+    return interface, channel
+
+
+def config_from_args(args: argparse.Namespace) -> Config:
+    """Load the configs named by ``--config-dir`` / ``--set``."""
+    return load_config(args.config_dir, args.overrides)

@@ -1,0 +1,146 @@
+"""Reading the configuration: YAML files -> validated :class:`~sea_hil.config.model.Config`.
+
+:func:`load_config` reads ``rig.yaml``, ``controller.yaml`` and ``supervisor.yaml`` from a
+folder (default: the shipped configs, :data:`sea_hil.resources.CONFIG_DIR`), applies
+``--set key=value`` overrides and validates everything; errors name the file, the key and the
+allowed range.
+"""
+
+from __future__ import annotations
+
+import typing
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from sea_hil.config.model import Config, ControllerConfig, RigConfig, SupervisorConfig
+from sea_hil.config.scenario import Scenario, ScenarioConfig
+from sea_hil.config.schema import from_mapping, to_mapping
+from sea_hil.errors import ConfigError
+from sea_hil.resources import CONFIG_DIR
+
+_SECTIONS: dict[str, type] = {
+    "rig": RigConfig,
+    "controller": ControllerConfig,
+    "supervisor": SupervisorConfig,
+}
+
+
+def read_yaml(path: Path) -> Any:
+    """Parse a YAML file; syntax errors name the file and the line."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            return yaml.safe_load(f)
+    except FileNotFoundError:
+        raise ConfigError(str(path), "<file>", "file not found") from None
+    except yaml.YAMLError as exc:
+        raise ConfigError(str(path), "<file>", f"invalid YAML: {exc}") from None
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """``rig.friction.load_viscous=0`` -> (['rig', 'friction', 'load_viscous'], 0)."""
+    if "=" not in text:
+        raise ConfigError("--set", text, "expected key.path=value")
+    key, raw = text.split("=", 1)
+    path = [p for p in key.strip().split(".") if p]
+    if not path:
+        raise ConfigError("--set", text, "empty key")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else None
+    except yaml.YAMLError as exc:
+        raise ConfigError("--set", ".".join(path), f"invalid YAML value {raw!r}: {exc}") from None
+    return path, value
+
+
+def apply_overrides(tree: dict[str, Any], overrides: typing.Iterable[str]) -> None:
+    """Apply ``--set`` overrides in place on the raw YAML trees."""
+    for text in overrides:
+        path, value = parse_override(text)
+        if path[0] not in tree:
+            raise ConfigError("--set", ".".join(path), f"unknown section; allowed: {', '.join(tree)}")
+        node = tree
+        for part in path[:-1]:
+            nxt = node.get(part)
+            if nxt is None:
+                nxt = node[part] = {}
+            if not isinstance(nxt, dict):
+                raise ConfigError("--set", ".".join(path), f"{part!r} is not a mapping")
+            node = nxt
+        node[path[-1]] = value
+
+
+def load_config(
+    config_dir: Path | str = CONFIG_DIR,
+    overrides: typing.Iterable[str] = (),
+) -> Config:
+    """Load and validate ``rig.yaml``, ``controller.yaml`` and ``supervisor.yaml``."""
+    config_dir = Path(config_dir)
+    raw = {name: read_yaml(config_dir / f"{name}.yaml") for name in _SECTIONS}
+    overrides = list(overrides)
+    apply_overrides(raw, overrides)
+    parts = {}
+    for name, cls in _SECTIONS.items():
+        source = str(config_dir / f"{name}.yaml")
+        touched = [o for o in overrides if o.split(".", 1)[0] == name]
+        if touched:
+            source += f" (with --set {' '.join(touched)})"
+        parts[name] = from_mapping(cls, raw[name], source)
+    return Config(**parts)
+
+
+def dump_config(config: Config) -> str:
+    """The fully resolved configuration as YAML (for logs and reports)."""
+    return yaml.safe_dump(to_mapping(config), sort_keys=False)
+
+
+# --------------------------------------------------------------------------- scenarios
+
+
+def scenario_path(name_or_path: str, config_dir: Path | str = CONFIG_DIR) -> Path:
+    """``NAME`` -> config_dir/scenarios/NAME.yaml if it exists, else ``name_or_path`` as a path."""
+    candidate = Path(config_dir) / "scenarios" / f"{name_or_path}.yaml"
+    if candidate.is_file():
+        return candidate
+    path = Path(name_or_path)
+    if path.is_file():
+        return path
+    available = sorted(p.stem for p in (Path(config_dir) / "scenarios").glob("*.yaml"))
+    raise ConfigError(str(name_or_path), "<file>", (
+        f"no scenario {name_or_path!r}: neither {candidate} nor a file of that path exists; "
+        f"available: {', '.join(available) or 'none'}"))
+
+
+def _rename_from(data: object) -> object:
+    """YAML key ``from`` (a Python keyword) -> field ``from_`` in hand grabs."""
+    if isinstance(data, dict) and isinstance(data.get("hand"), dict):
+        hand = dict(data["hand"])
+        grabs = hand.get("grabs")
+        if isinstance(grabs, list):
+            hand["grabs"] = [
+                {("from_" if k == "from" else k): v for k, v in g.items()} if isinstance(g, dict) else g
+                for g in grabs
+            ]
+        data = {**data, "hand": hand}
+    return data
+
+
+def scenario_from_mapping(name: str, data: object, source: str = "<scenario>") -> Scenario:
+    """Validate a parsed scenario mapping into a :class:`Scenario`."""
+    if isinstance(data, dict) and "name" in data:
+        data = {k: v for k, v in data.items() if k != "name"}
+    cfg = from_mapping(ScenarioConfig, _rename_from(data), source)
+    return Scenario(name, cfg, source)
+
+
+def load_scenario(name_or_path: str, config_dir: Path | str = CONFIG_DIR) -> Scenario:
+    """Load and validate a scenario by name (configs/scenarios/NAME.yaml) or path."""
+    path = scenario_path(name_or_path, config_dir)
+    data = read_yaml(path)
+    name = data.get("name", path.stem) if isinstance(data, dict) else path.stem
+    return scenario_from_mapping(str(name), data, str(path))
+
+
+def list_scenarios(config_dir: Path | str = CONFIG_DIR) -> list[str]:
+    """Names of the scenarios in config_dir/scenarios."""
+    return sorted(p.stem for p in (Path(config_dir) / "scenarios").glob("*.yaml"))

@@ -1,0 +1,243 @@
+"""The configuration model: ``configs/rig.yaml``, ``controller.yaml``, ``supervisor.yaml`` as types.
+
+Every physical and control parameter lives in the YAML files; this module only describes their
+shape (type, unit, allowed range, meaning) with :func:`~sea_hil.config.schema.param`.  Pure: no
+file is read here (:mod:`sea_hil.config.loading` reads and validates them into :class:`Config`).
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+from sea_hil.config.schema import param
+from sea_hil.errors import ConfigError
+
+# --------------------------------------------------------------------------- rig.yaml
+
+
+@dataclass(frozen=True, kw_only=True)
+class FrictionConfig:
+    """Friction at the flywheel (motor side) and at the load; smooth Coulomb (tanh)."""
+
+    motor_viscous: float = param(unit="Nm s/rad", ge=0.0, le=1.0,
+                                 doc="viscous friction of motor + belt, at the flywheel")
+    motor_coulomb: float = param(unit="Nm", ge=0.0, le=1.0,
+                                 doc="Coulomb friction of motor + belt, at the flywheel")
+    load_viscous: float = param(unit="Nm s/rad", ge=0.0, le=1.0, doc="viscous friction of the load bearing")
+    load_coulomb: float = param(unit="Nm", ge=0.0, le=1.0, doc="Coulomb friction of the load bearing")
+    coulomb_velocity: float = param(
+        unit="rad/s", gt=0.0, le=10.0,
+        doc="velocity scale of the tanh that smooths Coulomb friction",
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlantConfig:
+    """The mechanics of eqs. (3)-(4), Table II."""
+
+    spring_stiffness: float = param(unit="Nm/rad", gt=0.0, le=1e4, doc="k")
+    load_inertia: float = param(unit="kg m^2", gt=0.0, le=10.0, doc="M")
+    motor_inertia: float = param(unit="kg m^2", gt=0.0, le=10.0, doc="B, motor + flywheel at the flywheel")
+    belt_ratio: float = param(unit="-", gt=0.0, le=100.0,
+                              doc="speed reduction motor shaft -> flywheel (60/16)")
+    friction: FrictionConfig = param()
+    integration_step: float = param(
+        2.5e-4, unit="s", gt=0.0, le=0.01,
+        doc="longest plant sub-step; nonlinear and contact torques are held over one sub-step",
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class EncoderConfig:
+    """Incremental encoders on the motor shaft and on the load."""
+
+    motor_counts_per_rev: int = param(unit="counts/rev", ge=1, le=1 << 20, doc="on the motor shaft")
+    load_counts_per_rev: int = param(unit="counts/rev", ge=1, le=1 << 20, doc="on the load")
+    noise_counts: float = param(unit="counts", ge=0.0, le=100.0, doc="std of additive noise (0 = off)")
+    noise_seed: int = param(ge=0, doc="seed of the measurement-noise generator")
+
+
+@dataclass(frozen=True, kw_only=True)
+class AmplifierConfig:
+    """Current-controlled amplifier and motor."""
+
+    torque_constant: float = param(unit="Nm/A", gt=0.0, le=10.0, doc="Kt at the motor shaft")
+    current_limit: float = param(unit="A", gt=0.0, le=32.0, doc="hardware saturation of the amplifier")
+    current_time_constant: float = param(unit="s", ge=0.0, le=0.1, doc="first-order current-loop lag")
+    command_timeout: float = param(unit="s", ge=0.001, le=1.0, doc="power-on command watchdog")
+    host_heartbeat_timeout: float = param(unit="s", ge=0.01, le=10.0,
+                                          doc="amplifier faults when host heartbeats stop this long")
+    supply_voltage: float = param(unit="V", gt=0.0, le=50.0, doc="reported in AmpStatus.BusVoltage")
+    max_velocity: float = param(unit="rad/s", gt=0.0, doc="overvelocity trip, flywheel speed")
+
+
+@dataclass(frozen=True, kw_only=True)
+class BusConfig:
+    """Where the rig is: any python-can interface and channel."""
+
+    interface: str = param(doc="python-can interface: virtual, socketcan, remote, pcan, kvaser, ...")
+    channel: str = param(doc="python-can channel, e.g. can0, vcan0, ws://127.0.0.1:54701/")
+    bitrate: int = param(unit="bit/s", ge=10_000, le=1_000_000, doc="classic CAN bit rate")
+    axis: int = param(ge=0, le=15, doc="axis number carried in the low bits of every frame ID")
+    timing_uncertainty: float = param(
+        unit="s", ge=0.0, le=0.1,
+        doc="how well the moment a new command takes effect at the amplifier is known (latency jitter)")
+
+
+@dataclass(frozen=True, kw_only=True)
+class RigConfig:
+    """``configs/rig.yaml``: the bench of Table II plus the bus settings."""
+
+    plant: PlantConfig = param()
+    encoders: EncoderConfig = param()
+    amplifier: AmplifierConfig = param()
+    control_rate: float = param(unit="Hz", ge=10.0, le=10_000.0, doc="control loop rate (Table II: 200 Hz)")
+    bus: BusConfig = param()
+
+    @property
+    def period(self) -> float:
+        """Control period in s."""
+        return 1.0 / self.control_rate
+
+
+# --------------------------------------------------------------------- controller.yaml
+
+
+class TorqueLaw(enum.Enum):
+    """Which feed-forward of Sec. III-B the torque loop uses."""
+
+    CASCADED = "cascaded"  # eq. (9) with feed-forward (11)
+    INTRINSIC = "intrinsic"  # K = k special case, eqs. (13)-(15)
+
+
+class SafetyMode(enum.Enum):
+    """Impedance modulation of Sec. III-C (Table I)."""
+
+    OFF = "off"  # nominal K and D, no modulation (paper's first experiment)
+    ON = "on"  # eqs. (16)-(19) with E_max and P_max
+
+
+@dataclass(frozen=True, kw_only=True)
+class ImpedanceConfig:
+    """Rendered impedance (7)/(8)."""
+
+    nominal_stiffness_ratio: float = param(unit="-", ge=0.0, le=2.0, doc="K_nominal / k (paper: 0.5)")
+    damping_ratio: float = param(unit="-", ge=0.0, le=10.0, doc="zeta of eq. (18)")
+    torque_law: TorqueLaw = param(doc="cascaded: (9) + (11); intrinsic: K = k, (13)-(15)")
+
+
+@dataclass(frozen=True, kw_only=True)
+class SafetyConfig:
+    """Energy and power limits of eqs. (16)-(19) and Table I."""
+
+    modulation: SafetyMode = param(doc="on: eqs. (16)-(19); off: nominal K and D (first experiment)")
+    energy_max: float = param(unit="J", ge=0.0, le=100.0, doc="E_p^max")
+    power_max: float = param(unit="W", ge=0.0, le=1000.0, doc="P_act^max")
+    dissipative_damping: float = param(
+        0.04, unit="Nm s/rad", ge=0.0, le=10.0,
+        doc="D in the strictly dissipative mode (E_max = P_max = 0, K = 0): (18) would give 0",
+    )
+    allow_unsafe_table1_combination: bool = param(False,
+                                                  doc="UNSAFE: accept the undesirable cells of Table I")
+
+    def validate(self, source: str, prefix: str) -> None:
+        """Reject the 'undesirable' cells of Table I unless explicitly allowed."""
+        if self.allow_unsafe_table1_combination:
+            return
+        key = f"{prefix}.energy_max/power_max" if prefix else "energy_max/power_max"
+        if self.energy_max == 0.0 and self.power_max > 0.0:
+            raise ConfigError(source, key, (
+                "E_max = 0 with P_max > 0 is 'Undesirable (No energy is stored, but may be "
+                "released)' per Table I of the paper; use both 0 (strictly dissipative) or both "
+                "> 0 (passive), or set allow_unsafe_table1_combination: true"))
+        if self.power_max == 0.0 and self.energy_max > 0.0:
+            raise ConfigError(source, key, (
+                "E_max > 0 with P_max = 0 is 'Undesirable (Energy may be stored but not "
+                "released)' per Table I of the paper; use both 0 (strictly dissipative) or both "
+                "> 0 (passive), or set allow_unsafe_table1_combination: true"))
+
+
+@dataclass(frozen=True, kw_only=True)
+class TorqueLoopConfig:
+    """Torque control (9): tau_m = Kp (tau* - tau) + Kd (dtau* - dtau) + tau_ff."""
+
+    kp: float = param(unit="Nm/Nm", ge=0.0, le=100.0, doc="proportional torque gain of (9)")
+    kd: float = param(unit="s", ge=0.0, le=1.0, doc="torque-rate gain of (9)")
+    feedforward_scale: float = param(unit="-", ge=0.0, le=1.0, doc="scales tau_ff (1 = eq. 11)")
+    higher_derivatives: bool = param(doc="use estimated q_dd, q_ddd in (11)/(14)")
+
+
+@dataclass(frozen=True, kw_only=True)
+class EstimatorConfig:
+    """Velocity estimation from encoder counts."""
+
+    velocity_cutoff: float = param(unit="Hz", gt=0.0, doc="first-order low-pass after backward difference")
+
+
+@dataclass(frozen=True, kw_only=True)
+class MonitorConfig:
+    """Passivity monitor (eqs. 1, 2, 5)."""
+
+    window: float = param(unit="s", gt=0.0, le=60.0, doc="sliding window of the classifier")
+    tolerance: float = param(unit="J", ge=0.0, le=10.0, doc="energy below which the balance counts as equal")
+    relative_tolerance: float = param(unit="-", ge=0.0, le=1.0,
+                                      doc="added tolerance per J exchanged through the ports in the window")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ControllerConfig:
+    """``configs/controller.yaml``: the safety controller of Sec. III."""
+
+    impedance: ImpedanceConfig = param()
+    safety: SafetyConfig = param()
+    torque_loop: TorqueLoopConfig = param()
+    estimator: EstimatorConfig = param()
+    monitor: MonitorConfig = param()
+    stability_decay_rate: float = param(
+        unit="1/s", ge=0.0, le=1000.0,
+        doc="every closed-loop mode must decay at least this fast: spectral radius < exp(-rate h)")
+
+
+# --------------------------------------------------------------------- supervisor.yaml
+
+
+@dataclass(frozen=True, kw_only=True)
+class SupervisorConfig:
+    """``configs/supervisor.yaml``: host-side watchdogs and stop behaviour."""
+
+    max_missed_samples: int = param(ge=0, le=100,
+                                    doc="consecutive bad feedback samples bridged; one more: category 0")
+    heartbeat_timeout_periods: float = param(ge=1.0, le=100.0, doc="in heartbeat periods")
+    stall_timeout_periods: float = param(ge=1.0, le=100.0, doc="in control periods")
+    max_consecutive_overruns: int = param(ge=1, le=10_000,
+                                          doc="consecutive loop overruns before a category 1 stop")
+    feedback_deadline: float = param(unit="periods", gt=0.0, lt=1.0,
+                                      doc="wait for this cycle's feedback up to this fraction of a period")
+    energy_margin: float = param(unit="-", ge=0.0, le=10.0, doc="relative margin above E_max / P_max")
+    energy_violation_time: float = param(unit="s", ge=0.0, le=60.0,
+                                         doc="how long E_p / P_act may exceed limit + margin")
+    stop_active_behaviour: bool = param(doc="category 1 stop when the monitor observes active behaviour")
+    max_velocity: float = param(unit="rad/s", gt=0.0, doc="plausibility: fastest believable encoder speed")
+    max_torque: float = param(unit="Nm", gt=0.0, doc="plausibility: largest believable spring torque")
+    category1_duration: float = param(unit="s", gt=0.0, le=60.0,
+                                      doc="damping-only phase before torque off")
+    category1_damping: float = param(unit="Nm s/rad", ge=0.0, doc="D during the category 1 stop (K = 0)")
+    model_check_window: float = param(unit="s", gt=0.0, le=1.0,
+                                      doc="window of the motor-side momentum check (eq. 3)")
+    model_check_tolerance: float = param(unit="Nm s", gt=0.0, le=1.0,
+                                         doc="momentum residual allowed over the window, plus friction")
+    model_check_relative: float = param(unit="-", ge=0.0, le=1.0,
+                                        doc="plus this share of the net torque impulse (Kt, B uncertainty)")
+    bringup_timeout: float = param(unit="s", gt=0.0, le=60.0, doc="wait for each bring-up step")
+    post_stop_observation: float = param(unit="s", ge=0.0, le=60.0,
+                                         doc="Sync with torque off after a stop: the log shows its effect")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Config:
+    """Everything a run needs: rig, controller and supervisor."""
+
+    rig: RigConfig
+    controller: ControllerConfig
+    supervisor: SupervisorConfig

@@ -1,0 +1,277 @@
+"""Scenarios: what the environment does to the load, the reference and the fault schedule.
+
+A scenario file ``configs/scenarios/NAME.yaml`` (format in ``docs/scenarios.md``) is validated
+into :class:`ScenarioConfig` (:func:`sea_hil.config.loading.load_scenario` reads it).  Its parts
+are played by the two sides of a run:
+
+* the rig's world (:class:`sea_hil.rig.world.World`) -- ``hand``: a stiff spring-damper between
+  the load and a hand position p(t). For each grab the hand engages (its stiffness ramps in over
+  ``engage_time``) at the load's expected position ``from``, moves p(t) smoothly to ``target``
+  over ``reach_time``, holds, and lets go at ``release`` (stiffness ramps out over
+  ``release_time``)::
+
+      tau_hand = w(t) [k_h (p(t) - q) + c_h (p_dot(t) - q_dot)]
+
+  ``walls``: one-sided spring-damper contacts at ``position`` (``side: upper`` blocks q above
+  it, ``lower`` below it); the contact only pushes, never pulls: tau = -max(0, k_w d + c_w d_dot)
+  while the penetration d > 0.  ``pulses``: short torque pulses (rectangular or half-sine).
+  ``faults``: the time-scheduled fault injections the virtual rig applies (:class:`FaultSpec`);
+* the host's reference (:class:`sea_hil.control.reference.ReferenceTrajectory`) -- q*(t) as a sum
+  of smooth moves (9th-order polynomial, C^4, so eq. (11)'s derivatives exist) and an optional
+  sine; the regulation case q* = 0 when absent.
+
+Pure: no file is read here.  Units: s, rad, rad/s, Nm, Nm/rad, Nm s/rad.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+from sea_hil.config.schema import param
+from sea_hil.errors import ConfigError
+
+# ------------------------------------------------------------------------- file format
+
+
+@dataclass(frozen=True, kw_only=True)
+class InitialState:
+    """Plant state at t = 0. ``theta`` defaults to q + spring_torque / k (spring relaxed if 0)."""
+
+    q: float = param(0.0, unit="rad", ge=-100.0, le=100.0)
+    q_dot: float = param(0.0, unit="rad/s", ge=-1000.0, le=1000.0)
+    theta: float | None = param(None, unit="rad", ge=-100.0, le=100.0)
+    theta_dot: float = param(0.0, unit="rad/s", ge=-1000.0, le=1000.0)
+    spring_torque: float | None = param(None, unit="Nm", ge=-100.0, le=100.0,
+                                        doc="initial k (theta - q); alternative to theta")
+
+    def validate(self, source: str, prefix: str) -> None:
+        if self.theta is not None and self.spring_torque is not None:
+            raise ConfigError(source, f"{prefix}.theta/spring_torque" if prefix else "theta/spring_torque",
+                              "give theta or spring_torque, not both")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Grab:
+    """One pull of the hand: engage at ``start``, move from ``from_`` to ``target``, let go at ``release``."""
+
+    start: float = param(unit="s", ge=0.0)
+    from_: float | None = param(None, unit="rad", ge=-100.0, le=100.0,
+                                doc="hand position at engagement (YAML key 'from'); "
+                                    "absent: where the load is when the hand closes on it")
+    target: float = param(unit="rad", ge=-100.0, le=100.0)
+    reach_time: float = param(1.0, unit="s", gt=0.0, le=60.0, doc="time to move from 'from' to target")
+    release: float = param(unit="s", ge=0.0)
+
+    def validate(self, source: str, prefix: str) -> None:
+        if self.release < self.start + self.reach_time:
+            raise ConfigError(source, f"{prefix}.release", (
+                f"{self.release} s is before the pull ends (start {self.start} s + reach_time "
+                f"{self.reach_time} s)"))
+
+
+@dataclass(frozen=True, kw_only=True)
+class HandConfig:
+    """A hand: stiff spring-damper to a moving hand position."""
+
+    stiffness: float = param(20.0, unit="Nm/rad", gt=0.0, le=500.0)
+    damping: float = param(0.2, unit="Nm s/rad", ge=0.0, le=1.0)
+    engage_time: float = param(0.05, unit="s", gt=0.0, le=5.0, doc="stiffness ramps in over this time")
+    release_time: float = param(0.005, unit="s", gt=0.0, le=5.0, doc="stiffness ramps out over this time")
+    grabs: tuple[Grab, ...] = param(())
+
+    def validate(self, source: str, prefix: str) -> None:
+        for i in range(1, len(self.grabs)):
+            if self.grabs[i].start < self.grabs[i - 1].release + self.release_time:
+                raise ConfigError(source, f"{prefix}.grabs[{i}].start", (
+                    f"{self.grabs[i].start} s overlaps grab {i - 1} (released at "
+                    f"{self.grabs[i - 1].release} s + release_time {self.release_time} s)"))
+
+
+class WallSide(enum.Enum):
+    """Which side of ``position`` the wall occupies."""
+
+    UPPER = "upper"  # blocks q > position
+    LOWER = "lower"  # blocks q < position
+
+
+@dataclass(frozen=True, kw_only=True)
+class WallConfig:
+    """A soft wall: one-sided spring-damper contact."""
+
+    position: float = param(unit="rad", ge=-100.0, le=100.0)
+    side: WallSide = param(WallSide.UPPER)
+    stiffness: float = param(5.0, unit="Nm/rad", gt=0.0, le=500.0)
+    damping: float = param(0.02, unit="Nm s/rad", ge=0.0, le=1.0)
+
+
+class PulseShape(enum.Enum):
+    RECT = "rect"
+    HALF_SINE = "half_sine"
+
+
+@dataclass(frozen=True, kw_only=True)
+class PulseConfig:
+    """A torque pulse on the load."""
+
+    start: float = param(unit="s", ge=0.0)
+    duration: float = param(unit="s", gt=0.0, le=10.0)
+    torque: float = param(unit="Nm", ge=-10.0, le=10.0, doc="peak torque")
+    shape: PulseShape = param(PulseShape.HALF_SINE)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Move:
+    """A smooth move of q* to ``to`` (rad) over ``duration`` starting at ``start`` (C^4 polynomial)."""
+
+    start: float = param(unit="s", ge=0.0)
+    duration: float = param(unit="s", gt=0.0, le=60.0)
+    to: float = param(unit="rad", ge=-100.0, le=100.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReferenceConfig:
+    """q*(t) = sum of moves + amplitude sin(2 pi f (t - sine_start)) for t >= sine_start."""
+
+    moves: tuple[Move, ...] = param(())
+    sine_amplitude: float = param(0.0, unit="rad", ge=0.0, le=10.0)
+    sine_frequency: float = param(0.0, unit="Hz", ge=0.0, le=20.0)
+    sine_start: float = param(0.0, unit="s", ge=0.0)
+
+    def validate(self, source: str, prefix: str) -> None:
+        for i in range(1, len(self.moves)):
+            a, b = self.moves[i - 1], self.moves[i]
+            if b.start < a.start + a.duration:
+                raise ConfigError(source, f"{prefix}.moves[{i}].start",
+                                  f"{b.start} s overlaps move {i - 1} (ends {a.start + a.duration} s)")
+
+
+class FaultKind(enum.Enum):
+    """What a fault injection does (the rig's bus behaviour is documented in sea_hil/rig.py)."""
+
+    DROP = "drop"  # node's frames lost with `probability` (seeded) during [at, at + duration)
+    DELAY = "delay"  # node's frames sent `delay` s late
+    CORRUPT_CRC = "corrupt_crc"  # node's frames sent with a wrong CRC byte, with `probability`
+    FREEZE_COUNTER = "freeze_counter"  # node's alive counter stops advancing (frames look stale)
+    ENCODER_JUMP = "encoder_jump"  # `counts` added to one encoder from `at` on (permanent)
+    ENCODER_STUCK = "encoder_stuck"  # one encoder repeats its last sample
+    SILENT = "silent"  # node sends nothing at all (no feedback, no heartbeat)
+    AMPLIFIER_FAULT = "amplifier_fault"  # amplifier latches `fault` (cuts current) once, at `at`
+    BABBLE = "babble"  # node floods the bus with `count` frames of ID `frame_id`
+
+
+class FaultNode(enum.Enum):
+    ENCODER = "encoder"
+    AMPLIFIER = "amplifier"
+    ALL = "all"
+
+
+class EncoderChannel(enum.Enum):
+    MOTOR = "motor"
+    LOAD = "load"
+
+
+class AmplifierFaultCause(enum.Enum):
+    """Causes an amplifier can latch by injection (names of sea_hil.protocol.AmpFault)."""
+
+    INTERNAL = "internal"
+    OVERCURRENT = "overcurrent"
+    OVERTEMPERATURE = "overtemperature"
+    UNDERVOLTAGE = "undervoltage"
+
+
+@dataclass(frozen=True, kw_only=True)
+class FaultSpec:
+    """One fault injection. ``duration`` 0 = until the end of the run (ignored by one-shot kinds)."""
+
+    kind: FaultKind = param()
+    at: float = param(0.0, unit="s", ge=0.0)
+    duration: float = param(0.0, unit="s", ge=0.0)
+    node: FaultNode = param(FaultNode.AMPLIFIER)
+    probability: float = param(1.0, ge=0.0, le=1.0, doc="per frame (drop, corrupt_crc)")
+    seed: int = param(0, ge=0, doc="seed of the per-frame random draw")
+    delay: float = param(0.0, unit="s", ge=0.0, le=10.0, doc="delay kind")
+    encoder: EncoderChannel = param(EncoderChannel.LOAD, doc="encoder_jump / encoder_stuck")
+    counts: int = param(0, unit="counts", ge=-(1 << 19), le=1 << 19, doc="encoder_jump size")
+    fault: AmplifierFaultCause = param(AmplifierFaultCause.INTERNAL, doc="amplifier_fault cause")
+    count: int = param(100, ge=1, le=10_000, doc="babble: number of frames (bounded)")
+    frame_id: int = param(0, ge=0, le=0x7FF, doc="babble: 11-bit ID (0 = highest priority)")
+
+    @property
+    def end(self) -> float:
+        """End time in s (inf when duration is 0)."""
+        return self.at + self.duration if self.duration > 0.0 else math.inf
+
+    def active(self, t: float) -> bool:
+        """Whether a windowed fault is in force at ``t`` (s)."""
+        return self.at <= t < self.end
+
+    def validate(self, source: str, prefix: str) -> None:
+        key = f"{prefix}.node" if prefix else "node"
+        encoder_kinds = (FaultKind.ENCODER_JUMP, FaultKind.ENCODER_STUCK)
+        if self.kind in encoder_kinds and self.node is not FaultNode.ENCODER:
+            raise ConfigError(source, key, f"{self.kind.value} needs node: encoder, got {self.node.value}")
+        if self.kind is FaultKind.AMPLIFIER_FAULT and self.node is not FaultNode.AMPLIFIER:
+            raise ConfigError(source, key, f"amplifier_fault needs node: amplifier, got {self.node.value}")
+        if self.kind is FaultKind.DELAY and self.delay <= 0.0:
+            raise ConfigError(source, f"{prefix}.delay" if prefix else "delay",
+                              "delay kind needs delay > 0 s")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ScenarioConfig:
+    """One scenario file."""
+
+    description: str = param("")
+    duration: float = param(unit="s", gt=0.0, le=3600.0)
+    initial_state: InitialState = param()
+    hand: HandConfig | None = param(None)
+    walls: tuple[WallConfig, ...] = param(())
+    pulses: tuple[PulseConfig, ...] = param(())
+    reference: ReferenceConfig | None = param(None)
+    faults: tuple[FaultSpec, ...] = param(())
+
+
+# ---------------------------------------------------------------------- pure helpers
+
+
+def smoothstep(x: float) -> float:
+    """C^2 ramp 0 -> 1 on [0, 1]."""
+    if x <= 0.0:
+        return 0.0
+    if x >= 1.0:
+        return 1.0
+    return x * x * x * (10.0 + x * (-15.0 + 6.0 * x))
+
+
+# s(x) = 126 x^5 - 420 x^6 + 540 x^7 - 315 x^8 + 70 x^9: 0 -> 1 with derivatives 1..4 zero at both ends
+_POLY = (0.0, 0.0, 0.0, 0.0, 0.0, 126.0, -420.0, 540.0, -315.0, 70.0)
+
+
+def step_polynomial(x: float) -> tuple[float, float, float, float, float]:
+    """s and d^n s / dx^n (n = 1..4) of the C^4 step polynomial at x in [0, 1]."""
+    out = []
+    coeffs = list(_POLY)
+    for _ in range(5):
+        v = 0.0
+        for c in reversed(coeffs):
+            v = v * x + c
+        out.append(v)
+        coeffs = [i * coeffs[i] for i in range(1, len(coeffs))]
+    return tuple(out)  # type: ignore[return-value]
+
+
+class Scenario:
+    """A validated scenario file: its name, contents and where it came from."""
+
+    def __init__(self, name: str, config: ScenarioConfig, source: str = "<scenario>") -> None:
+        self.name = name
+        self.config = config
+        self.source = source
+        self.duration = config.duration
+        self.faults: tuple[FaultSpec, ...] = config.faults
+
+    def release_times(self) -> list[float]:
+        """When the scenario's hand lets go of the load (s)."""
+        return [] if self.config.hand is None else [g.release for g in self.config.hand.grabs]

@@ -1,0 +1,169 @@
+"""One control cycle of the safety controller: estimator -> impedance -> torque loop -> monitor.
+
+Pure and deterministic: :meth:`SafetyController.step` maps one :class:`Sample` (encoder counts,
+validity, reference) to one :class:`ControlOutput` with every quantity a user needs to see why
+the current is what it is.  No bus, clock, I/O, logging or numpy in the hot path; plain floats.
+
+Timing: the command computed from cycle n's sample is applied by the amplifier during the next
+period (transport delay of one period); the monitor accounts the control-port work with the
+torque that was actually acting (the previous command).  Construction runs the discrete-time
+stability check (:mod:`sea_hil.stability`) and refuses an unstable configuration.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from sea_hil.config.model import Config, SafetyMode
+from sea_hil.control.estimator import StateEstimator
+from sea_hil.control.impedance import ImpedanceLaw, virtual_energy
+from sea_hil.control.reference import REGULATION, Reference
+from sea_hil.control.stability import check_stability
+from sea_hil.control.torque_loop import TorqueController
+from sea_hil.safety.energy_monitor import ACTIVE, EnergyMonitor, storage
+
+
+@dataclass(frozen=True, slots=True)
+class Sample:
+    """One cycle's feedback."""
+
+    t: float  # s, when the sample was taken (the nodes sample on Sync: the Sync's send time)
+    motor_counts: int  # unwrapped (continuous) motor encoder counts
+    load_counts: int  # unwrapped load encoder counts
+    valid: bool = True  # False: feedback missing/stale/corrupt -> bridged (extrapolated)
+    reference: Reference = REGULATION
+    #: s after the previous sample at which the previous command took effect at the amplifier
+    #: (0 with the lockstep virtual rig; the bus and compute latency on a real rig). The monitor
+    #: accounts the period just ended with the command before it for that long.
+    latency: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class ControlOutput:
+    """Everything one cycle computed (SI: s, rad, rad/s, Nm, A, Nm/rad, Nm s/rad, J, W)."""
+
+    t: float
+    q: float
+    q_dot: float
+    theta: float
+    theta_dot: float
+    tau: float  # measured spring torque k(theta-q), Nm
+    tau_ref: float  # tau* of eq. (8), Nm
+    tau_m: float  # commanded motor torque at the flywheel (after clamping), Nm
+    current: float  # amplifier current command, A (clamped)
+    q_ref: float
+    K: float
+    D: float
+    K_nominal: float
+    D_bar: float
+    energy_limited: bool
+    power_limited: bool
+    mode: str  # "off" | "passive" | "dissipative" | "stop"
+    E_p: float
+    V: float
+    P_act: float
+    P_con: float
+    E_act: float
+    E_con: float
+    behaviour: str  # "passive" | "conservative" | "dissipative" | "strictly_dissipative" | "active"
+    active: bool
+    saturated: bool
+    bridged: bool
+    q_ddot: float = 0.0  # estimated load acceleration (0 without higher derivatives), rad/s^2
+    tau_ff: float = 0.0  # feed-forward of (11)/(14) before feedforward_scale, Nm
+    balance: float = 0.0  # monitor: V(t1) - V(t0) - supplied energy over the window, J
+    tau_m_applied: float = 0.0  # mean motor torque over the period just ended, Nm (monitor, supervisor)
+    energy_max: float = math.nan  # E_p^max in force, J (NaN without modulation)
+    power_max: float = math.nan  # P_act^max in force, W (NaN without modulation)
+
+
+class SafetyController:
+    """The controller of Sec. III for one axis; see the module docstring."""
+
+    def __init__(self, config: Config) -> None:
+        check_stability(config)  # raises ConfigError for an unstable gain set
+        rig = config.rig
+        ctrl = config.controller
+        self._higher = ctrl.torque_loop.higher_derivatives
+        self._M = rig.plant.load_inertia
+        self._B = rig.plant.motor_inertia
+        self._k = rig.plant.spring_stiffness
+        self.estimator = StateEstimator(rig, ctrl.estimator, self._higher)
+        self.impedance = ImpedanceLaw(rig, ctrl, config.supervisor.category1_damping)
+        self.torque = TorqueController(rig, ctrl)
+        self.monitor = EnergyMonitor(rig, ctrl.monitor)
+        self._period = rig.period
+        self._lag = rig.amplifier.current_time_constant
+        modulated = ctrl.safety.modulation is SafetyMode.ON
+        self._energy_max = ctrl.safety.energy_max if modulated else math.nan
+        self._power_max = ctrl.safety.power_max if modulated else math.nan
+        self._last_valid_t: float | None = None  # s, time of the last valid sample
+        self._tau_m_applied = 0.0  # command of the previous cycle (Nm)
+        self._tau_m_before = 0.0  # command of the cycle before that (Nm)
+
+    def _old_share(self, latency: float) -> float:
+        """Share of the period just ended during which the older command still acted.
+
+        The mean flywheel torque over the period is ``u_prev + share (u_before - u_prev)``: the
+        command before the previous one acts until the previous one arrives ``latency`` s into the
+        period, then the torque follows the current loop's first-order lag (time constant T) to
+        the previous command: ``share = (latency + T (1 - exp(-(h - latency) / T))) / h``.
+        """
+        h = self._period
+        d = min(max(latency, 0.0), h)
+        lag = self._lag
+        return (d + (lag * (1.0 - math.exp(-(h - d) / lag)) if lag > 0.0 else 0.0)) / h
+
+    def reset(self) -> None:
+        """Back to the state after construction (no history, no energy integrals)."""
+        self.estimator.reset()
+        self.monitor.reset()
+        self._tau_m_applied = self._tau_m_before = 0.0
+        self._last_valid_t = None
+
+    def step(self, sample: Sample, *, stop: bool = False) -> ControlOutput:
+        """One cycle; ``stop=True`` is the category-1 stop: K = 0, D = category1_damping."""
+        est = self.estimator
+        dt = None  # time since the previous valid sample: one period in lockstep, jitters in real time
+        if sample.valid:
+            if self._last_valid_t is not None and sample.t > self._last_valid_t:
+                dt = sample.t - self._last_valid_t
+            self._last_valid_t = sample.t
+        est.update_counts(sample.motor_counts, sample.load_counts, sample.valid, dt)
+        q, theta, q_dot, theta_dot = est.q, est.theta, est.q_dot, est.theta_dot
+        tau, tau_dot = est.tau, est.tau_dot
+        ref = REGULATION if stop else sample.reference
+        q_ddot = est.q_ddot if self._higher else 0.0
+        q_dddot = est.q_dddot if self._higher else 0.0
+        e = ref.q - q
+        e_dot = ref.q_dot - q_dot
+        e_ddot = ref.q_ddot - q_ddot
+        e_dddot = ref.q_dddot - q_dddot
+
+        K, D, D_bar, e_lim, p_lim, mode = self.impedance.gains(e, e_dot, stop)
+        tau_ref, tau_ff, tau_m_req = self.torque.command(
+            K, D, e, e_dot, e_ddot, e_dddot, q_ddot, tau, tau_dot,
+            ref.q_ddot, ref.q_dddot, ref.q_ddddot, self._M)
+        current, tau_m, saturated = self.torque.current(tau_m_req)
+
+        applied = self._tau_m_applied + self._old_share(sample.latency) * (
+            self._tau_m_before - self._tau_m_applied)
+        behaviour = self.monitor.update(theta, q, tau, applied, sample.valid, dt,
+                                        self._tau_m_applied - self._tau_m_before)
+        self._tau_m_before, self._tau_m_applied = self._tau_m_applied, tau_m
+        mon = self.monitor
+        return ControlOutput(
+            t=sample.t, q=q, q_dot=q_dot, theta=theta, theta_dot=theta_dot,
+            tau=tau, tau_ref=tau_ref, tau_m=tau_m, current=current, q_ref=ref.q,
+            K=K, D=D, K_nominal=self.impedance.K_nominal, D_bar=D_bar,
+            energy_limited=e_lim, power_limited=p_lim, mode=mode,
+            E_p=virtual_energy(K, e),
+            V=storage(self._B, self._k, theta_dot, theta - q),
+            P_act=tau * q_dot, P_con=applied * theta_dot,
+            E_act=mon.E_act, E_con=mon.E_con,
+            behaviour=behaviour, active=behaviour is ACTIVE,
+            saturated=saturated, bridged=not sample.valid,
+            q_ddot=q_ddot, tau_ff=tau_ff, balance=mon.balance(),
+            tau_m_applied=applied, energy_max=self._energy_max, power_max=self._power_max,
+        )

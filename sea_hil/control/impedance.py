@@ -1,0 +1,117 @@
+"""Impedance law (7)/(8) and its energy-based modulation (16)-(19), with the modes of Table I.
+
+All functions are pure; SI units (rad, rad/s, Nm/rad, Nm s/rad, J, W, Nm).
+
+Tracking (q* != 0): the modulation acts on the tracking error ``e = q* - q`` and its rate
+``e_dot = q*_dot - q_dot``, i.e. (16)-(19) with q -> e and q_dot -> e_dot.  Since
+``q q_dot = e e_dot`` in the regulation case, this is exactly the paper's law there; in tracking
+it limits the energy in the virtual error spring and the power that spring-damper releases
+relative to the reference.
+
+Guards (they never change the law where it is defined):
+
+* (17): its branch ``K_nom e^2 / 2 > E_max >= 0`` implies ``e^2 > 0``, so ``2 E_max / e^2`` is
+  always defined; no guard is needed.
+* (19): its branch ``-K e e_dot - D_bar e_dot^2 > P_max >= 0`` implies ``e_dot != 0``; the only
+  guard is ``e_dot^2 > 0`` against floating-point underflow (|e_dot| < 1e-154 rad/s), where the
+  nominal ``D_bar`` is kept.  The result is also clamped to ``>= D_bar`` against rounding, which
+  the branch condition guarantees mathematically.
+"""
+
+from __future__ import annotations
+
+import math
+
+from sea_hil.config.model import ControllerConfig, RigConfig, SafetyMode
+
+MODE_OFF = "off"
+MODE_PASSIVE = "passive"
+MODE_DISSIPATIVE = "dissipative"
+MODE_STOP = "stop"
+
+
+def impedance_torque(K: float, D: float, e: float, e_dot: float, M: float, q_ref_ddot: float) -> float:
+    """tau* of eq. (8) in Nm: ``K e + D e_dot + M q*_ddot`` (eq. (7) when q* = 0)."""
+    return K * e + D * e_dot + M * q_ref_ddot
+
+
+def virtual_energy(K: float, e: float) -> float:
+    """E_p of eq. (16) in J: ``K e^2 / 2``."""
+    return 0.5 * K * e * e
+
+
+def nominal_damping(K: float, M: float, zeta: float) -> float:
+    """D_bar of eq. (18) in Nm s/rad: ``2 M zeta sqrt(K / M)``."""
+    return 2.0 * M * zeta * math.sqrt(K / M) if K > 0.0 else 0.0
+
+
+def limited_stiffness(e: float, K_nominal: float, E_max: float) -> tuple[float, bool]:
+    """Eq. (17) with K_nominal in place of k: (K, limited)."""
+    e2 = e * e
+    if 0.5 * K_nominal * e2 > E_max:
+        return 2.0 * E_max / e2, True
+    return K_nominal, False
+
+
+def limited_damping(e: float, e_dot: float, K: float, D_bar: float, P_max: float) -> tuple[float, bool]:
+    """Eq. (19): (D, limited); D >= D_bar keeps the released power ``-K e e_dot - D e_dot^2 <= P_max``."""
+    v2 = e_dot * e_dot
+    if -K * e * e_dot - D_bar * v2 > P_max and v2 > 0.0:
+        D = -(K * e * e_dot + P_max) / v2
+        return (D if D_bar < D else D_bar), True
+    return D_bar, False
+
+
+def max_modulated_damping(K_nominal: float, E_max: float, P_max: float, D_bar_nominal: float) -> float:
+    """Largest D that (19) can command (Nm s/rad), for the stability check.
+
+    In (19), ``D - D_bar < (a |e_dot| - P_max) / e_dot^2`` with ``a = K |e|``; with K from (17),
+    ``a <= sqrt(2 E_max K_nominal)`` (reached at the switching deflection).  Maximising over
+    e_dot gives ``a^2 / (4 P_max) = E_max K_nominal / (2 P_max)``.  Unbounded for P_max = 0.
+    """
+    if P_max <= 0.0:
+        return math.inf if E_max > 0.0 else D_bar_nominal
+    return max(D_bar_nominal, E_max * K_nominal / (2.0 * P_max))
+
+
+class ImpedanceLaw:
+    """K, D and tau* per cycle from the config (modes of Table I, stop, off)."""
+
+    __slots__ = ("D_bar_nominal", "D_dissipative", "D_stop", "E_max", "K_nominal", "M", "P_max",
+                 "mode", "zeta")
+
+    def __init__(self, rig: RigConfig, controller: ControllerConfig, stop_damping: float) -> None:
+        k = rig.plant.spring_stiffness
+        self.M = rig.plant.load_inertia
+        self.zeta = controller.impedance.damping_ratio
+        self.K_nominal = controller.impedance.nominal_stiffness_ratio * k
+        self.D_bar_nominal = nominal_damping(self.K_nominal, self.M, self.zeta)
+        safety = controller.safety
+        self.E_max = safety.energy_max
+        self.P_max = safety.power_max
+        self.D_dissipative = safety.dissipative_damping
+        self.D_stop = stop_damping
+        if safety.modulation is SafetyMode.OFF:
+            self.mode = MODE_OFF
+        elif self.E_max == 0.0 and self.P_max == 0.0:
+            self.mode = MODE_DISSIPATIVE
+        else:
+            # both > 0 (passive, Table I), or a mixed cell explicitly allowed as unsafe: the
+            # literal law (17)/(19) is applied either way.
+            self.mode = MODE_PASSIVE
+
+    def gains(self, e: float, e_dot: float, stop: bool) -> tuple[float, float, float, bool, bool, str]:
+        """(K, D, D_bar, energy_limited, power_limited, mode) for error e (rad), e_dot (rad/s)."""
+        if stop:
+            return 0.0, self.D_stop, 0.0, True, False, MODE_STOP
+        mode = self.mode
+        if mode is MODE_OFF:
+            return self.K_nominal, self.D_bar_nominal, self.D_bar_nominal, False, False, MODE_OFF
+        if mode is MODE_DISSIPATIVE:
+            # Table I, E_max = P_max = 0: K = 0, D >= 0; (18) would give D_bar = 0, so the
+            # configured safety.dissipative_damping makes the port really absorb.
+            return 0.0, self.D_dissipative, 0.0, True, False, MODE_DISSIPATIVE
+        K, e_lim = limited_stiffness(e, self.K_nominal, self.E_max)
+        D_bar = nominal_damping(K, self.M, self.zeta)
+        D, p_lim = limited_damping(e, e_dot, K, D_bar, self.P_max)
+        return K, D, D_bar, e_lim, p_lim, MODE_PASSIVE

@@ -1,0 +1,333 @@
+"""Discrete-time closed-loop stability of the safety controller at the control rate.
+
+Linear model, one control period ``h = 1 / rig.control_rate``, state at the sample instants::
+
+    z = [theta, theta_dot, q, q_dot, (i), u_prev, estimator memory]
+
+* plant: eqs. (3)-(4) and the first-order current loop (``amplifier.current_time_constant``,
+  omitted when 0), discretised exactly with a zero-order hold.  Friction is left out: it is
+  passive, and a frictionless rig is the least damped case;
+* transport delay: the current computed from sample n is applied during the *next* period, so
+  ``u_prev`` (the command acting now) is a state;
+* estimator: the real :class:`~sea_hil.estimator.StateEstimator` (backward difference + low-pass,
+  optional higher derivatives), linear in its memory and the sample;
+* control law: the real :meth:`~sea_hil.torque_control.TorqueController.command` for fixed K, D
+  in regulation, unclamped.
+
+Both maps are read off the production code by unit perturbations (they are linear), so the model
+cannot drift from the implementation.  Encoder quantisation and amplifier saturation are ignored.
+
+Operating points: the nominal impedance, and for the modulated modes the extremes the
+modulation can command: K -> 0 (17) and D -> D_max = E_max K_nominal / (2 P_max), the largest D
+that (19) can produce (see :func:`sea_hil.impedance.max_modulated_damping`), the dissipative
+mode and the category-1 stop (K = 0, ``supervisor.category1_damping``).  Every point is
+enforced: the modulation really commands its extremes (briefly, just after a release), so the
+gains must be stable with margin there too.  A frozen-(K, D) test is necessary, not sufficient,
+for the time-varying loop; the closed-loop tests cover the transitions.
+
+Criterion: every mode must have ``|lambda| < 1 - margin`` with ``margin = 1 - exp(-sigma h)`` for
+``sigma = controller.stability_decay_rate`` (a rate-independent minimum decay rate, 1/s: the same
+continuous-time pole is closer to |lambda| = 1 at a higher rate), except the two
+*rendered-impedance* modes (the pair of eigenvalues nearest to ``exp(s h)`` for the roots s of
+``M s^2 + D s + K``): they are the behaviour asked for -- slow by design when K is small, a free
+load (``|lambda| = 1``) when K = 0 -- and may be as slow as that ideal impedance plus a quarter of
+the margin (:func:`rendered_mode_limit`), never unstable.  With K = 0 the load's position is
+free by design, so an eigenvalue at exactly 1 is that free mode and counts as rendered too.
+"""
+
+from __future__ import annotations
+
+import cmath
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from sea_hil.config.model import Config, SafetyMode, TorqueLaw
+from sea_hil.control.estimator import StateEstimator, velocity_delay
+from sea_hil.control.impedance import max_modulated_damping, nominal_damping
+from sea_hil.control.torque_loop import TorqueController
+from sea_hil.errors import ConfigError
+from sea_hil.model import linear_model, zero_order_hold
+
+#: |lambda| allowed above 1 for rendered modes of a free load (K = 0): eigenvalue round-off
+RENDERED_TOLERANCE = 1e-6
+
+#: keys whose values set the loop gains (named in the error message)
+GAIN_KEYS = ("torque_loop.kp", "torque_loop.kd", "torque_loop.feedforward_scale",
+             "torque_loop.higher_derivatives", "estimator.velocity_cutoff",
+             "impedance.nominal_stiffness_ratio", "impedance.damping_ratio", "rig.control_rate")
+
+
+@dataclass(frozen=True, slots=True)
+class Mode:
+    """One closed-loop eigenvalue and its continuous-time equivalent ``s = ln(lambda) / h``."""
+
+    eigenvalue: complex
+    magnitude: float
+    frequency: float  # natural frequency |s| / 2 pi, Hz
+    damping: float  # -Re(s) / |s| (1 for a pole at z = 0 or s = 0 handled as 1)
+    group: str  # state group with the largest participation
+    rendered: bool  # one of the two rendered-impedance modes
+
+
+@dataclass(frozen=True, slots=True)
+class OperatingPoint:
+    """Closed loop at one (K, D)."""
+
+    name: str
+    K: float
+    D: float
+    modes: tuple[Mode, ...]
+    limit: float  # 1 - margin
+    offending: Mode | None
+
+    @property
+    def radius(self) -> float:
+        """Spectral radius of the closed loop (-)."""
+        return max(m.magnitude for m in self.modes)
+
+    @property
+    def loop_radius(self) -> float:
+        """Largest |lambda| over the modes that are not the rendered impedance (-)."""
+        return max((m.magnitude for m in self.modes if not m.rendered), default=0.0)
+
+    @property
+    def ok(self) -> bool:
+        return self.offending is None
+
+
+@dataclass(frozen=True, slots=True)
+class StabilityReport:
+    """Result of :func:`analyse`."""
+
+    rate: float  # Hz
+    margin: float
+    estimator_delay: float  # s
+    transport_delay: float  # s
+    current_lag: float  # s
+    points: tuple[OperatingPoint, ...]
+
+    @property
+    def ok(self) -> bool:
+        return all(p.ok for p in self.points)
+
+
+def _plant_matrices(config: Config) -> tuple[np.ndarray, np.ndarray, list[str]]:
+    """Continuous (A, b, groups) of eqs. (3)-(4) + current lag; input = commanded current (A).
+
+    The rig's linear model (:func:`sea_hil.model.linear_model`, as the plant), frictionless; without a
+    current lag the current state is dropped (the command drives the torque directly).
+    """
+    A, Bu = linear_model(config.rig, 0.0, 0.0)
+    n = 5 if config.rig.amplifier.current_time_constant > 0.0 else 4
+    groups = ["motor", "motor", "load", "load", "current loop"][:n]
+    return A[:n, :n], Bu[:n, 0], groups
+
+
+def _estimator_maps(config: Config) -> tuple[np.ndarray, np.ndarray]:
+    """(Fe, Fy): est_new = Fe est_prev + Fy [theta, q], read off the real estimator."""
+    ctrl = config.controller
+    higher = ctrl.torque_loop.higher_derivatives
+    ne = 6 if higher else 4
+    est = StateEstimator(config.rig, ctrl.estimator, higher)
+    Fe = np.zeros((ne, ne))
+    Fy = np.zeros((ne, 2))
+    for j in range(ne + 2):
+        prev = [0.0] * 6
+        sample = [0.0, 0.0]
+        if j < ne:
+            prev[j] = 1.0
+        else:
+            sample[j - ne] = 1.0
+        est.set_state(*prev)
+        est.update(sample[0], sample[1])
+        col = np.array(est.state()[:ne])
+        if j < ne:
+            Fe[:, j] = col
+        else:
+            Fy[:, j - ne] = col
+    return Fe, Fy
+
+
+def _law_row(config: Config, K: float, D: float, ne: int) -> np.ndarray:
+    """Row g: current (A) = g @ est_new, from the real torque controller in regulation."""
+    rig, ctrl = config.rig, config.controller
+    torque = TorqueController(rig, ctrl)
+    k, M = rig.plant.spring_stiffness, rig.plant.load_inertia
+    g = np.zeros(ne)
+    for j in range(ne):
+        x = [0.0] * 6
+        x[j] = 1.0
+        q, theta, q_dot, theta_dot, q_ddot, q_dddot = x
+        _ref, _ff, tau_m = torque.command(
+            K, D, -q, -q_dot, -q_ddot, -q_dddot, q_ddot, k * (theta - q), k * (theta_dot - q_dot),
+            0.0, 0.0, 0.0, M)
+        g[j] = tau_m * torque.amps_per_nm
+    return g
+
+
+def closed_loop(config: Config, K: float, D: float) -> tuple[np.ndarray, list[str]]:
+    """Closed-loop transition matrix over one period at fixed (K, D), and each state's group."""
+    h = config.rig.period
+    A, b, groups = _plant_matrices(config)
+    Ad, bd = zero_order_hold(A, b, h)
+    Fe, Fy = _estimator_maps(config)
+    nx, ne = Ad.shape[0], Fe.shape[0]
+    g = _law_row(config, K, D, ne)
+    C = np.zeros((2, nx))
+    C[0, 0] = 1.0  # theta
+    C[1, 2] = 1.0  # q
+    n = nx + 1 + ne
+    Acl = np.zeros((n, n))
+    Acl[:nx, :nx] = Ad
+    Acl[:nx, nx] = bd
+    Acl[nx, :nx] = g @ Fy @ C
+    Acl[nx, nx + 1:] = g @ Fe
+    Acl[nx + 1:, :nx] = Fy @ C
+    Acl[nx + 1:, nx + 1:] = Fe
+    return Acl, [*groups, "transport delay"] + ["estimator"] * ne
+
+
+def _rendered_pair(lam: np.ndarray, ideal: list[complex]) -> set[int]:
+    """Indices of the two eigenvalues (a conjugate pair or two real ones) nearest the ideal pair."""
+    z1, z2 = ideal
+    best: tuple[float, set[int]] = (math.inf, set())
+    n = len(lam)
+    for a in range(n):
+        for b in range(a + 1, n):
+            la, lb = complex(lam[a]), complex(lam[b])
+            real = abs(la.imag) < 1e-9 and abs(lb.imag) < 1e-9
+            if not (real or abs(la - lb.conjugate()) < 1e-9 * max(1.0, abs(la))):
+                continue
+            cost = min(abs(la - z1) + abs(lb - z2), abs(la - z2) + abs(lb - z1))
+            if cost < best[0]:
+                best = (cost, {a, b})
+    return best[1]
+
+
+def _modes(config: Config, K: float, D: float) -> tuple[Mode, ...]:
+    h = config.rig.period
+    M = config.rig.plant.load_inertia
+    Acl, groups = closed_loop(config, K, D)
+    lam, V = np.linalg.eig(Acl)
+    W = np.linalg.inv(V)
+    participation = np.abs(W * V.T)  # [mode, state]
+    names = sorted(set(groups))
+    rendered = _rendered_pair(lam, [cmath.exp(complex(r) * h) for r in np.roots([M, D, K])])
+    modes = []
+    for i, z in enumerate(lam):
+        z = complex(z)
+        mag = abs(z)
+        if mag < 1e-12:
+            freq, zeta = math.inf, 1.0
+        else:
+            s = cmath.log(z) / h
+            wn = abs(s)
+            freq = wn / (2.0 * math.pi)
+            zeta = -s.real / wn if wn > 1e-9 else 1.0
+        share = {name: 0.0 for name in names}
+        for j, grp in enumerate(groups):
+            share[grp] += float(participation[i, j])
+        free_load = K == 0.0 and abs(z - 1.0) < 1e-6
+        modes.append(Mode(z, mag, freq, zeta, max(share, key=share.__getitem__), i in rendered or free_load))
+    modes.sort(key=lambda m: -m.magnitude)
+    return tuple(modes)
+
+
+def operating_points(config: Config) -> list[tuple[str, float, float]]:
+    """(name, K, D) the closed loop is analysed at, for the configured mode."""
+    rig, ctrl, sup = config.rig, config.controller, config.supervisor
+    M = rig.plant.load_inertia
+    zeta = ctrl.impedance.damping_ratio
+    K_nom = ctrl.impedance.nominal_stiffness_ratio * rig.plant.spring_stiffness
+    D_nom = nominal_damping(K_nom, M, zeta)
+    safety = ctrl.safety
+    points = [("nominal", K_nom, D_nom)]
+    if safety.modulation is SafetyMode.ON:
+        if safety.energy_max == 0.0 and safety.power_max == 0.0:
+            points = [("dissipative", 0.0, safety.dissipative_damping)]
+        else:
+            D_max = max_modulated_damping(K_nom, safety.energy_max, safety.power_max, D_nom)
+            points.append(("K->0 (17), D_bar(0) (18)", 0.0, 0.0))
+            if math.isfinite(D_max):
+                points.append(("K nominal, D_max (19)", K_nom, D_max))
+                points.append(("K->0 (17), D_max (19)", 0.0, D_max))
+    points.append(("category-1 stop", 0.0, sup.category1_damping))
+    return points
+
+
+def stability_margin(config: Config) -> float:
+    """``1 - exp(-sigma h)``: how far inside the unit circle every mode must be at this rate."""
+    return 1.0 - math.exp(-config.controller.stability_decay_rate * config.rig.period)
+
+
+def rendered_mode_limit(config: Config, K: float, D: float) -> float:
+    """Largest |lambda| allowed for a rendered-impedance mode at (K, D).
+
+    As slow as the ideal impedance ``M s^2 + D s + K`` is (its slowest ``|exp(s h)|``) plus a
+    quarter of the margin, but never below ``1 - margin`` and never above 1 (+ round-off).
+    """
+    h = config.rig.period
+    margin = stability_margin(config)
+    slowest = max(abs(cmath.exp(complex(r) * h)) for r in np.roots([config.rig.plant.load_inertia, D, K]))
+    return min(max(1.0 - margin, slowest + 0.25 * margin), 1.0 + RENDERED_TOLERANCE)
+
+
+def analyse(config: Config) -> StabilityReport:
+    """Closed-loop modes at every operating point of :func:`operating_points`."""
+    ctrl, rig = config.controller, config.rig
+    limit = 1.0 - stability_margin(config)
+    result = []
+    for name, K, D in operating_points(config):
+        modes = _modes(config, K, D)
+        offending = None
+        rendered_limit = rendered_mode_limit(config, K, D)
+        for m in modes:  # sorted by |lambda|, largest first
+            bad = m.magnitude > rendered_limit if m.rendered else m.magnitude >= limit
+            if bad:
+                offending = m
+                break
+        result.append(OperatingPoint(name, K, D, modes, limit, offending))
+    return StabilityReport(
+        rate=rig.control_rate, margin=stability_margin(config),
+        estimator_delay=velocity_delay(ctrl.estimator.velocity_cutoff, rig.period),
+        transport_delay=rig.period, current_lag=rig.amplifier.current_time_constant,
+        points=tuple(result))
+
+
+def describe_mode(m: Mode) -> str:
+    """``lambda = a+bj, |lambda| = r, f_n = f Hz, zeta = z, <group>``."""
+    kind = "rendered impedance" if m.rendered else m.group
+    return (f"lambda = {m.eigenvalue.real:+.4f}{m.eigenvalue.imag:+.4f}j, |lambda| = {m.magnitude:.4f}, "
+            f"f_n = {m.frequency:.2f} Hz, zeta = {m.damping:+.3f} ({kind})")
+
+
+def check_stability(config: Config) -> StabilityReport:
+    """:func:`analyse`, raising :class:`ConfigError` naming the gain keys, radius and mode."""
+    ctrl = config.controller
+    if ctrl.impedance.torque_law is TorqueLaw.INTRINSIC and ctrl.impedance.nominal_stiffness_ratio != 1.0:
+        raise ConfigError("controller.yaml", "impedance.torque_law/nominal_stiffness_ratio", (
+            "torque_law 'intrinsic' renders K = k (eqs. 13-15) and needs nominal_stiffness_ratio: 1.0, "
+            f"got {ctrl.impedance.nominal_stiffness_ratio!r}"))
+    if ctrl.impedance.torque_law is TorqueLaw.INTRINSIC and ctrl.safety.modulation is SafetyMode.ON:
+        raise ConfigError("controller.yaml", "impedance.torque_law/safety.modulation", (
+            "torque_law 'intrinsic' (eqs. 13-15) holds only for K = k, but the modulation of eq. (17) "
+            "lowers K (and the dissipative mode sets K = 0): use torque_law 'cascaded' with "
+            "modulation 'on'"))
+    report = analyse(config)
+    for p in report.points:
+        if p.offending is not None:
+            m = p.offending
+            bound = ("> 1 (rendered mode unstable)" if m.rendered
+                     else f">= {p.limit:.4f} (exp(-stability_decay_rate h))")
+            values = (f"kp={ctrl.torque_loop.kp}, kd={ctrl.torque_loop.kd}, "
+                      f"velocity_cutoff={ctrl.estimator.velocity_cutoff} Hz, "
+                      f"higher_derivatives={ctrl.torque_loop.higher_derivatives}, "
+                      f"control_rate={config.rig.control_rate} Hz")
+            raise ConfigError("controller.yaml", "/".join(GAIN_KEYS[:5]), (
+                f"closed loop not stable with margin at {report.rate:g} Hz at operating point "
+                f"'{p.name}' (K = {p.K:.4g} Nm/rad, D = {p.D:.4g} Nm s/rad): spectral radius "
+                f"{m.magnitude:.4f} {bound}; offending mode {describe_mode(m)}; gains {values}. "
+                "Run `sea-hil check-config` for all modes"))
+    return report

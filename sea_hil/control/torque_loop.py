@@ -1,0 +1,81 @@
+"""Torque control (9) with the feed-forward of (11) or (14)-(15), and the amplifier current.
+
+``tau_m = Kp (tau* - tau) + Kd (tau*_dot - tau_dot) + s_ff tau_ff``  (9), SI units (Nm, Nm/s).
+
+Feed-forward, from ``theta = q + tau*/k`` (10) substituted into (3):
+
+* cascaded: ``tau_ff = B q_ddot + (B/k) tau*_ddot + tau*`` with
+  ``tau*_ddot = K e_ddot + D e^(3) + M q*^(4)``.  This is (11) plus the ``B q_ddot`` term that the
+  substitution gives (``theta_ddot = q_ddot + tau*_ddot / k``); with K = k it reduces exactly to
+  (14), which (11) as printed would not.
+* intrinsic (K = k): (14) ``tau_ff = (B/k)(D e^(3) + M q*^(4)) + B q*_ddot + tau*``; in
+  regulation this is (15) ``-(B/k) D q^(3) - D q_dot - k q``.  No load acceleration is needed.
+
+The measured load acceleration and jerk enter only with ``torque_loop.higher_derivatives``;
+otherwise they are taken as 0 (the paper, Sec. IV) and only the reference's derivatives remain.
+The same applies to ``e_ddot`` in ``tau*_dot``.  K and D are treated as constant over a cycle
+(their rates from the modulation are not differentiated).
+
+Current: ``i = tau_m / (belt_ratio Kt)``, clamped to ``amplifier.current_limit``.  There is no
+integral action, so no integrator can wind up while the amplifier saturates.
+"""
+
+from __future__ import annotations
+
+from sea_hil.config.model import ControllerConfig, RigConfig, TorqueLaw
+from sea_hil.control.impedance import impedance_torque
+
+
+class TorqueController:
+    """Eq. (9) + feed-forward -> clamped motor current."""
+
+    __slots__ = ("B", "M", "amps_per_nm", "ff_scale", "i_max", "intrinsic", "k", "kd", "kp", "nm_per_amp")
+
+    def __init__(self, rig: RigConfig, controller: ControllerConfig) -> None:
+        loop = controller.torque_loop
+        self.k = rig.plant.spring_stiffness
+        self.B = rig.plant.motor_inertia
+        self.M = rig.plant.load_inertia
+        self.kp = loop.kp
+        self.kd = loop.kd
+        self.ff_scale = loop.feedforward_scale
+        self.intrinsic = controller.impedance.torque_law is TorqueLaw.INTRINSIC
+        self.nm_per_amp = rig.plant.belt_ratio * rig.amplifier.torque_constant
+        self.amps_per_nm = 1.0 / self.nm_per_amp
+        self.i_max = rig.amplifier.current_limit
+
+    def feedforward(self, K: float, D: float, tau_ref: float, e_ddot: float, e_dddot: float,
+                    q_ddot: float, q_ref_ddot: float, q_ref_ddddot: float) -> float:
+        """tau_ff (Nm) of the cascaded law or of (14); accelerations in rad/s^2, jerk rad/s^3."""
+        B, k, M = self.B, self.k, self.M
+        if self.intrinsic:
+            return B / k * (D * e_dddot + M * q_ref_ddddot) + B * q_ref_ddot + tau_ref
+        return B * q_ddot + B / k * (K * e_ddot + D * e_dddot + M * q_ref_ddddot) + tau_ref
+
+    def motor_torque(self, tau_ref: float, tau: float, tau_ref_dot: float, tau_dot: float,
+                     tau_ff: float) -> float:
+        """Eq. (9): unclamped motor torque at the flywheel (Nm)."""
+        return self.kp * (tau_ref - tau) + self.kd * (tau_ref_dot - tau_dot) + self.ff_scale * tau_ff
+
+    def current(self, tau_m: float) -> tuple[float, float, bool]:
+        """(current A, applied tau_m Nm, saturated) for a flywheel torque request tau_m (Nm)."""
+        i = tau_m * self.amps_per_nm
+        i_max = self.i_max
+        if i > i_max:
+            return i_max, i_max * self.nm_per_amp, True
+        if i < -i_max:
+            return -i_max, -i_max * self.nm_per_amp, True
+        return i, tau_m, False
+
+    def command(self, K: float, D: float, e: float, e_dot: float, e_ddot: float, e_dddot: float,
+                q_ddot: float, tau: float, tau_dot: float, q_ref_ddot: float, q_ref_dddot: float,
+                q_ref_ddddot: float, M: float) -> tuple[float, float, float]:
+        """(tau* of (8), tau_ff, unclamped tau_m of (9)) in Nm for one cycle.
+
+        ``e`` = q* - q (rad) and its derivatives; ``q_ddot`` the estimated load acceleration
+        (0 without higher derivatives); ``tau``, ``tau_dot`` measured spring torque and rate.
+        """
+        tau_ref = impedance_torque(K, D, e, e_dot, M, q_ref_ddot)
+        tau_ref_dot = K * e_dot + D * e_ddot + M * q_ref_dddot
+        tau_ff = self.feedforward(K, D, tau_ref, e_ddot, e_dddot, q_ddot, q_ref_ddot, q_ref_ddddot)
+        return tau_ref, tau_ff, self.motor_torque(tau_ref, tau, tau_ref_dot, tau_dot, tau_ff)

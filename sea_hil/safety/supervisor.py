@@ -1,0 +1,334 @@
+"""Safety supervisor: host-side watchdog verdicts and the run's state machine (pure).
+
+States (IEC 60204-1 stop categories)::
+
+    INIT -> BRINGUP -> RUNNING -> STOPPING (category 1: K = 0, damping only) -> SAFE
+                          \\______________ category 0: torque off at once ______/
+
+SAFE is latched with the reason that caused it; :meth:`Supervisor.reset` leaves it
+only on an explicit request and only when the cause is gone.  Every transition
+carries a :class:`Reason` code and a text.
+
+The supervisor is fed one :class:`Observation` per control cycle by the driver
+and answers with the current :class:`Decision`.  It holds only small counters and
+timers, never touches the bus or the clock, and is tested on its own.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+from sea_hil.config.model import Config, SafetyMode
+from sea_hil.protocol.units import EncoderScale
+from sea_hil.safety.plausibility import MomentumCheck
+
+
+class State(enum.Enum):
+    """Supervisor states."""
+
+    INIT = "INIT"
+    BRINGUP = "BRINGUP"
+    RUNNING = "RUNNING"
+    STOPPING = "STOPPING"
+    SAFE = "SAFE"
+
+
+class Reason(enum.IntEnum):
+    """Why the supervisor is where it is (logged as reason_code)."""
+
+    NONE = 0
+    BRINGUP_STARTED = 1
+    BRINGUP_COMPLETE = 2
+    END_OF_RUN = 3
+    USER_STOP = 4
+    RESET = 5
+    FEEDBACK_LOST = 20
+    ENCODER_ERROR = 21
+    IMPLAUSIBLE_ENCODER_STEP = 22
+    IMPLAUSIBLE_TORQUE = 23
+    MOMENTUM_MISMATCH = 24
+    HEARTBEAT_LOST = 30
+    AMPLIFIER_FAULT = 40
+    AMPLIFIER_REJECTED_COMMANDS = 41
+    AMPLIFIER_NOT_ENABLED = 42
+    EMERGENCY = 43
+    BUS_ERROR = 50
+    STALL = 51
+    LOOP_OVERRUN = 60
+    ENERGY_LIMIT = 70
+    POWER_LIMIT = 71
+    ACTIVE_BEHAVIOUR = 72
+    EXCEPTION = 90
+
+
+#: Reasons that end a run without a fault.
+NORMAL_REASONS = frozenset({Reason.END_OF_RUN, Reason.USER_STOP})
+
+#: Stop category each fault reason leads to (0: torque off at once; 1: controlled stop).
+STOP_CATEGORY: dict[Reason, int] = {
+    Reason.FEEDBACK_LOST: 0,
+    Reason.ENCODER_ERROR: 0,
+    Reason.IMPLAUSIBLE_ENCODER_STEP: 0,
+    Reason.IMPLAUSIBLE_TORQUE: 0,
+    Reason.MOMENTUM_MISMATCH: 0,
+    Reason.HEARTBEAT_LOST: 0,
+    Reason.AMPLIFIER_FAULT: 0,
+    Reason.AMPLIFIER_REJECTED_COMMANDS: 0,
+    Reason.AMPLIFIER_NOT_ENABLED: 0,
+    Reason.EMERGENCY: 0,
+    Reason.BUS_ERROR: 0,
+    Reason.STALL: 0,
+    Reason.EXCEPTION: 0,
+    Reason.END_OF_RUN: 0,
+    Reason.USER_STOP: 0,
+    Reason.LOOP_OVERRUN: 1,
+    Reason.ENERGY_LIMIT: 1,
+    Reason.POWER_LIMIT: 1,
+    Reason.ACTIVE_BEHAVIOUR: 1,
+}
+
+
+@dataclass(frozen=True, slots=True)
+class Observation:
+    """What the driver saw in one cycle (SI units, host time t in s).
+
+    ``feedback_ok`` is True only for a valid, fresh EncoderFeedback of this cycle
+    (good CRC, new counter, SyncEcho of this Sync).  ``q``/``theta`` are the
+    positions decoded from it (rad), ``tau`` the spring torque estimate (Nm).
+    ``tau_m_applied`` is the mean motor torque over the period just ended (Nm), for the
+    momentum check of :mod:`sea_hil.plausibility`.  ``heartbeat_age`` is the longest time since
+    a valid heartbeat over the watched nodes (s), with ``heartbeat_node`` naming it.
+    """
+
+    t: float
+    feedback_ok: bool = True
+    encoder_error: bool = False
+    q: float = 0.0
+    theta: float = 0.0
+    tau: float = 0.0
+    tau_m_applied: float = 0.0
+    heartbeat_age: float = 0.0
+    heartbeat_node: str = ""
+    amp_fault: bool = False
+    amp_enabled: bool = True
+    amp_status_ok: bool = True
+    rejected_commands_delta: int = 0
+    emergency: str = ""
+    bus_error: str = ""
+    overrun: bool = False
+    E_p: float = 0.0
+    P_act: float = 0.0
+    active: bool = False
+    stalled: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class Decision:
+    """The supervisor's answer for a cycle."""
+
+    state: State
+    reason: Reason
+    text: str
+    stop_category: int | None  # None while no stop is in progress
+    torque_enabled: bool  # False: the command this cycle must disable the amplifier
+    dissipative_stop: bool  # True: run the controller in category-1 stop mode
+    changed: bool  # a transition happened in this step
+
+
+class Supervisor:
+    """The run's state machine with the host-side watchdogs."""
+
+    def __init__(self, config: Config, heartbeat_period: float) -> None:
+        """``heartbeat_period`` (s) is the nodes' heartbeat period (DBC GenMsgCycleTime)."""
+        sup = config.supervisor
+        self.period = config.rig.period
+        self.max_missed = sup.max_missed_samples
+        self.heartbeat_timeout = sup.heartbeat_timeout_periods * heartbeat_period
+        self.max_overruns = sup.max_consecutive_overruns
+        self.max_step_q = sup.max_velocity * self.period
+        self.max_torque = sup.max_torque
+        self.stop_duration = sup.category1_duration
+        self.violation_time = sup.energy_violation_time
+        self.stop_on_active = sup.stop_active_behaviour
+        safety = config.controller.safety
+        limits_on = safety.modulation is SafetyMode.ON and safety.energy_max > 0 and safety.power_max > 0
+        self.energy_limit = safety.energy_max * (1 + sup.energy_margin) if limits_on else None
+        self.power_limit = safety.power_max * (1 + sup.energy_margin) if limits_on else None
+        friction = config.rig.plant.friction
+        self.momentum = MomentumCheck(
+            config.rig.plant.motor_inertia, self.period, sup.model_check_window, sup.model_check_tolerance,
+            sup.model_check_relative, friction.motor_coulomb, friction.motor_viscous,
+            EncoderScale.from_rig(config.rig).rad_per_motor_count, config.rig.bus.timing_uncertainty)
+        self.state = State.INIT
+        self.reason = Reason.NONE
+        self.text = ""
+        self.stop_category: int | None = None
+        self.transitions: list[tuple[float, State, Reason, str]] = []
+        self._reset_counters()
+
+    def _reset_counters(self) -> None:
+        self.missed = 0
+        self.overruns = 0
+        self._energy_since: float | None = None
+        self._power_since: float | None = None
+        self._last_q: float | None = None
+        self._last_theta: float | None = None
+        self._gap = 1
+        self._stop_started: float | None = None
+        self.momentum.reset()
+
+    # -- transitions
+
+    def _go(self, t: float, state: State, reason: Reason, text: str) -> None:
+        self.state = state
+        self.reason = reason
+        self.text = text
+        self.transitions.append((t, state, reason, text))
+
+    def _decision(self, changed: bool) -> Decision:
+        return Decision(
+            state=self.state, reason=self.reason, text=self.text, stop_category=self.stop_category,
+            torque_enabled=self.state in (State.RUNNING, State.STOPPING),
+            dissipative_stop=self.state is State.STOPPING, changed=changed)
+
+    def start_bringup(self, t: float) -> Decision:
+        """INIT -> BRINGUP."""
+        self._go(t, State.BRINGUP, Reason.BRINGUP_STARTED, "bring-up started")
+        return self._decision(True)
+
+    def bringup_complete(self, t: float) -> Decision:
+        """BRINGUP -> RUNNING."""
+        self._reset_counters()
+        self._go(t, State.RUNNING, Reason.BRINGUP_COMPLETE, "bring-up complete, running")
+        return self._decision(True)
+
+    def trip(self, t: float, reason: Reason, text: str) -> Decision:
+        """Request a stop for ``reason``; category from :data:`STOP_CATEGORY`.
+
+        A category-0 request always wins; a category-1 request during a stop
+        already in progress is ignored (the first cause is kept).
+        """
+        category = STOP_CATEGORY.get(reason, 0)
+        if self.state is State.SAFE:
+            return self._decision(False)
+        if self.state is State.STOPPING and category == 1:
+            return self._decision(False)
+        self.stop_category = category
+        if category == 1 and self.state is State.RUNNING:
+            self._stop_started = t
+            self._go(t, State.STOPPING, reason, text)
+        else:
+            self._go(t, State.SAFE, reason, text)
+        return self._decision(True)
+
+    def reset(self, t: float, cause_gone: bool) -> Decision:
+        """Explicit reset request: SAFE -> BRINGUP only when the cause is gone."""
+        if self.state is State.SAFE and cause_gone:
+            self.stop_category = None
+            self._reset_counters()
+            self._go(t, State.BRINGUP, Reason.RESET, f"reset after {self.reason.name}")
+            return self._decision(True)
+        return self._decision(False)
+
+    # -- per cycle
+
+    def step(self, obs: Observation) -> Decision:
+        """Evaluate every watchdog on one cycle's observation."""
+        t = obs.t
+        if self.state is State.STOPPING:
+            fault = self._category0(obs)
+            if fault is not None:
+                return self.trip(t, *fault)
+            assert self._stop_started is not None
+            if t - self._stop_started >= self.stop_duration - 1e-9:
+                self._go(t, State.SAFE, self.reason, f"{self.text}; controlled stop complete, torque off")
+                return self._decision(True)
+            return self._decision(False)
+        if self.state is not State.RUNNING:
+            return self._decision(False)
+        fault = self._category0(obs) or self._category1(obs)
+        if fault is not None:
+            return self.trip(t, *fault)
+        return self._decision(False)
+
+    def _category0(self, obs: Observation) -> tuple[Reason, str] | None:
+        if obs.stalled:
+            return Reason.STALL, "control thread stalled; stall watchdog disabled the amplifier"
+        if obs.bus_error:
+            return Reason.BUS_ERROR, obs.bus_error
+        if obs.emergency:
+            return Reason.EMERGENCY, obs.emergency
+        if obs.heartbeat_age > self.heartbeat_timeout:
+            return Reason.HEARTBEAT_LOST, (
+                f"no valid heartbeat from {obs.heartbeat_node} for {obs.heartbeat_age:.3f} s "
+                f"(timeout {self.heartbeat_timeout:.3f} s)")
+        if obs.amp_fault:
+            return Reason.AMPLIFIER_FAULT, "amplifier reports FAULT"
+        if obs.rejected_commands_delta > 0:
+            return Reason.AMPLIFIER_REJECTED_COMMANDS, (
+                f"amplifier rejected {obs.rejected_commands_delta} command(s)")
+        if not obs.feedback_ok:
+            self.missed += 1
+            self._gap += 1
+            self.momentum.reset()
+            if self.missed > self.max_missed:
+                return Reason.FEEDBACK_LOST, (
+                    f"{self.missed} consecutive cycles without valid, fresh encoder feedback "
+                    f"(max_missed_samples {self.max_missed})")
+            return None
+        self.missed = 0
+        if not obs.amp_status_ok:
+            pass  # a missing AmpStatus alone is bridged; its heartbeat and fault bits still guard
+        elif not obs.amp_enabled:
+            return Reason.AMPLIFIER_NOT_ENABLED, "amplifier reports DISABLED while running"
+        if obs.encoder_error:
+            return Reason.ENCODER_ERROR, "encoder board reports an encoder error"
+        if abs(obs.tau) > self.max_torque:
+            return Reason.IMPLAUSIBLE_TORQUE, (
+                f"spring torque estimate {obs.tau:.3f} Nm beyond max_torque {self.max_torque} Nm")
+        if self._last_q is not None and self._last_theta is not None:
+            limit = self.max_step_q * self._gap
+            dq = abs(obs.q - self._last_q)
+            dth = abs(obs.theta - self._last_theta)
+            if dq > limit or dth > limit:
+                which, step = ("load", dq) if dq > limit else ("motor", dth)
+                return Reason.IMPLAUSIBLE_ENCODER_STEP, (
+                    f"{which} encoder moved {step:.4f} rad in {self._gap} period(s), "
+                    f"physically at most {limit:.4f} rad")
+        self._last_q, self._last_theta, self._gap = obs.q, obs.theta, 1
+        if self.momentum.update(obs.t, obs.theta, obs.tau, obs.tau_m_applied):
+            m = self.momentum
+            return Reason.MOMENTUM_MISMATCH, (
+                f"flywheel momentum balance (eq. 3) off by {m.residual:+.4f} Nm s over "
+                f"{m.count - 1} periods, allowed {m.bound:.4f}: an encoder is stuck or wrong, "
+                "or the amplifier does not apply the commanded torque")
+        return None
+
+    def _category1(self, obs: Observation) -> tuple[Reason, str] | None:
+        t = obs.t
+        self.overruns = self.overruns + 1 if obs.overrun else 0
+        if self.overruns >= self.max_overruns:
+            return Reason.LOOP_OVERRUN, f"{self.overruns} consecutive loop overruns"
+        if self.stop_on_active and obs.active:
+            return Reason.ACTIVE_BEHAVIOUR, "passivity monitor observed active behaviour (eq. 2)"
+        if self.energy_limit is not None:
+            self._energy_since = _since(self._energy_since, obs.E_p > self.energy_limit, t)
+            if self._energy_since is not None and t - self._energy_since >= self.violation_time:
+                return Reason.ENERGY_LIMIT, (
+                    f"E_p {obs.E_p:.3f} J above {self.energy_limit:.3f} J for "
+                    f"{t - self._energy_since:.3f} s despite modulation")
+        if self.power_limit is not None:
+            self._power_since = _since(self._power_since, obs.P_act > self.power_limit, t)
+            if self._power_since is not None and t - self._power_since >= self.violation_time:
+                return Reason.POWER_LIMIT, (
+                    f"P_act {obs.P_act:.3f} W above {self.power_limit:.3f} W for "
+                    f"{t - self._power_since:.3f} s despite modulation")
+        return None
+
+
+def _since(start: float | None, violated: bool, t: float) -> float | None:
+    """Start time of an ongoing violation, or None."""
+    if not violated:
+        return None
+    return t if start is None else start
