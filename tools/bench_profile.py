@@ -20,7 +20,8 @@ CONTROL_THREAD = "sea-hil-control"
 #: (group, path fragments); the first match wins, so the order matters
 GROUPS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("codec", ("sea_hil/protocol/", "/cantools/", "/crc/", "/bitstruct/")),
-    ("controller", ("sea_hil/control/", "sea_hil/safety/energy_monitor.py", "sea_hil/safety/plausibility.py")),
+    ("controller", ("sea_hil/control/", "sea_hil/safety/energy_monitor.py",
+                    "sea_hil/safety/plausibility.py")),
     ("plant", ("sea_hil/rig/",)),
     ("logging", ("sea_hil/log/",)),
     ("bus", ("/can/", "copy.py", "queue.py", "threading.py")),
