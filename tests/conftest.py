@@ -77,7 +77,7 @@ def sea_hil_command(*args: str) -> list[str]:
     script = Path(sys.executable).with_name("sea-hil")
     if script.exists():
         return [str(script), *args]
-    return [sys.executable, "-m", "sea_hil.cli", *args]
+    return [sys.executable, "-m", "sea_hil", *args]
 
 
 @dataclass

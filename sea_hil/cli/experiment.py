@@ -14,6 +14,7 @@ from sea_hil.cli.common import add_config_args, config_from_args
 from sea_hil.config.loading import load_scenario
 from sea_hil.experiments.paper import CASES, SHORT_DURATION, Case, Metrics, analyse, claims, write_report
 from sea_hil.host.driver import Driver
+from sea_hil.resources import layout_path
 from sea_hil.session import RunOptions, RunResult, run_session
 
 
@@ -71,7 +72,6 @@ def run(args: argparse.Namespace) -> int:
     print(f"\n  report : {report}")
     for case, result, _m, _f in results.values():
         print(f"  log    : {result.log_path}  ({case.title})")
-    print("  open a log in Foxglove: Open local file -> the .mcap; Layout -> Import from file -> "
-          "configs/foxglove/sea-hil.json (docs/foxglove.md)")
-    print(f"  inspect: .venv/bin/sea-hil inspect {results['on'][1].log_path}")
+    print(f"  layout : {layout_path()}  (Foxglove: open the .mcap, then Layout -> Import from file)")
+    print(f"  inspect: sea-hil inspect {results['on'][1].log_path}")
     return 0

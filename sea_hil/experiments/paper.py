@@ -19,6 +19,7 @@ import numpy as np
 from sea_hil.config.model import Config
 from sea_hil.config.scenario import Scenario
 from sea_hil.log.reader import LOG_TIME, Log
+from sea_hil.resources import layout_path
 from sea_hil.session import RunResult
 
 
@@ -228,7 +229,7 @@ def write_report(out: Path, config: Config, results: dict[str, tuple[Case, RunRe
         "## Open the logs in Foxglove",
         "",
         "Foxglove (desktop app or https://app.foxglove.dev): *Open local file* and pick a `.mcap` above, "
-        "then *Layout -> Import from file* `configs/foxglove/sea-hil.json`. See docs/foxglove.md.",
+        f"then *Layout -> Import from file* `{layout_path()}`. See docs/foxglove.md.",
         "",
     ]
     path = out / "report.md"

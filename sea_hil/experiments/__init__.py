@@ -1,0 +1,1 @@
+"""Experiments built from whole runs: the paper's Sec. IV (:mod:`.paper`)."""
