@@ -23,10 +23,16 @@ from sea_hil.config.model import Config
 from sea_hil.config.scenario import Scenario
 from sea_hil.control.reference import ReferenceTrajectory
 from sea_hil.errors import BringupError
+from sea_hil.host.bus import open_bus
 from sea_hil.host.clock import LockstepClock, RealTimeClock, RealtimeSettings
-from sea_hil.host.driver import Driver, RunSummary
+from sea_hil.host.driver import Driver
+from sea_hil.host.lockstep import LockstepBus
+from sea_hil.host.stats import RunSummary
 from sea_hil.log.live import LiveSettings
+from sea_hil.log.process import ProcessMcapLogger
+from sea_hil.log.writer import McapLogger
 from sea_hil.resources import DBC_PATH
+from sea_hil.rig.plant import Truth
 
 
 @dataclass
@@ -68,11 +74,9 @@ class RunResult:
 
 
 def _open_logger(path: Path | None, config: Config, scenario: Scenario, interface: str, channel: str,
-                 clock: LockstepClock | RealTimeClock, reproducible: bool, live: LiveSettings | None):
+                 clock: LockstepClock | RealTimeClock, reproducible: bool,
+                 live: LiveSettings | None) -> McapLogger | ProcessMcapLogger:
     """Thread writer in lockstep (deterministic, no deadlines); a writer process in real time."""
-    from sea_hil.log.process import ProcessMcapLogger
-    from sea_hil.log.writer import McapLogger
-
     meta = {  # the logger adds sea-hil version, git revision and the DBC's sha256
         "sea-hil": {
             "interface": interface,
@@ -117,8 +121,7 @@ def run_session(config: Config, scenario: Scenario, options: RunOptions) -> RunR
     else:
         assert options.bus is not None
         interface, channel = options.bus
-        kwargs = {"bitrate": config.rig.bus.bitrate} if interface not in ("virtual", "remote") else {}
-        host_bus = can.Bus(interface=interface, channel=channel, **kwargs)
+        host_bus = open_bus(interface, channel, config.rig.bus.bitrate)
         rig_bus = None
     clock: LockstepClock | RealTimeClock
     if lockstep:
@@ -144,7 +147,7 @@ def run_session(config: Config, scenario: Scenario, options: RunOptions) -> RunR
             assert rig_bus is not None
             lg = logger
 
-            def on_truth(truth) -> None:
+            def on_truth(truth: Truth) -> None:
                 if lg is not None:
                     lg.log("/sim/truth", clock.wall_ns(), truth)
 
@@ -155,15 +158,16 @@ def run_session(config: Config, scenario: Scenario, options: RunOptions) -> RunR
             rig = VirtualRig(rig_bus, config, scenario, lockstep=lockstep,
                              clock=clock.now if lockstep else time.monotonic,
                              on_truth=on_truth, on_event=on_event)
-            if lockstep:
-                assert isinstance(clock, LockstepClock)
+            if isinstance(clock, LockstepClock):
+                # simulated time: the rig runs when the host sends or waits (no thread)
                 clock.on_advance.append(rig.pump)
+                host_bus = LockstepBus(host_bus, clock, rig.pump, step=config.rig.period / 5)
             else:
                 rig.start()
-        driver = Driver(host_bus, config, clock=clock, pump=rig.pump if (rig and lockstep) else None,
-                        logger=logger, reference=ReferenceTrajectory(scenario.config.reference),
+        driver = Driver(host_bus, config, clock=clock, logger=logger,
+                        reference=ReferenceTrajectory(scenario.config.reference),
                         channel=f"{interface}:{channel}",
-                        realtime=options.realtime)
+                        realtime=None if lockstep else options.realtime)
         if options.status is not None:
             status_thread = threading.Thread(target=_status_loop, args=(options.status, driver, status_stop),
                                              name="sea-hil-status", daemon=True)
@@ -179,7 +183,7 @@ def run_session(config: Config, scenario: Scenario, options: RunOptions) -> RunR
                 result_summary = _run_in_thread(driver, duration, options.stop)
         finally:
             driver.shutdown()
-            _drain_remaining(driver)
+            driver.drain_pending()
     finally:
         status_stop.set()
         if status_thread is not None:
@@ -239,18 +243,6 @@ def _run_in_thread(driver: Driver, duration: float, stop: threading.Event | None
         raise RuntimeError("the control thread did not stop within 5 s of the stop request; "
                            "the amplifier is disabled by the shutdown that follows")
     return summary
-
-
-def _drain_remaining(driver: Driver) -> None:
-    """Log the frames still queued on the host bus after shutdown (so the log has every frame)."""
-    for _ in range(10_000):
-        try:
-            msg = driver.bus.recv(timeout=0.0 if driver.lockstep else 0.02)
-        except can.CanError:
-            return
-        if msg is None:
-            return
-        driver._handle(msg)
 
 
 def _status_loop(callback: Callable[[Driver], None], driver: Driver, stop: threading.Event) -> None:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from sea_hil.control.controller import ControlOutput
-from sea_hil.host.driver import CycleTiming
+from sea_hil.host.stats import CycleTiming
 from sea_hil.log.writer import McapLogger
 from sea_hil.protocol.codec import Codec, Endpoint
 from sea_hil.protocol.frames import (

@@ -35,7 +35,7 @@ from bench_profile import profiled, summarise
 from sea_hil.config.loading import load_config, load_scenario
 from sea_hil.config.model import Config
 from sea_hil.host.clock import RealTimeClock
-from sea_hil.host.driver import percentiles
+from sea_hil.host.stats import percentiles
 from sea_hil.session import RunOptions, RunResult, run_session
 
 RATES = (200.0, 1000.0)

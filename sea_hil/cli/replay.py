@@ -9,10 +9,9 @@ import argparse
 import sys
 from pathlib import Path
 
-import can
-
 from sea_hil.cli.common import parse_bus
 from sea_hil.errors import ConfigError
+from sea_hil.host.bus import open_bus
 from sea_hil.log.export import load_frames
 from sea_hil.log.replay import HARDWARE_FLAG, refusal, replay_frames
 
@@ -38,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
     if args.speed < 0:
         raise ConfigError("--speed", str(args.speed), "must be >= 0 (0 = no waiting)")
     frames = load_frames(args.log, rx=True, tx=args.include_host_frames)
-    with can.Bus(interface=interface, channel=channel) as bus:
+    with open_bus(interface, channel) as bus:
         n = replay_frames(frames, bus, speed=args.speed)
     print(f"replayed {n} frames onto {interface}:{channel}")
     return 0

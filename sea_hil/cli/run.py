@@ -26,7 +26,8 @@ from sea_hil.cli.common import (
 )
 from sea_hil.config.loading import load_scenario
 from sea_hil.host.clock import RealtimeSettings
-from sea_hil.host.driver import Driver, RunSummary
+from sea_hil.host.driver import Driver
+from sea_hil.host.stats import RunSummary
 from sea_hil.resources import CONFIG_DIR
 from sea_hil.session import RunOptions, RunResult, run_session
 
@@ -75,20 +76,25 @@ def overrides_from_args(args: argparse.Namespace) -> list[str]:
     return extra
 
 
-def status_line(driver: Driver) -> None:
+class StatusLine:
     """The live one-line status (called from the status thread, never the control thread)."""
-    if driver.last_output is not None and driver.realtime_report and not getattr(driver, "_reported", False):
-        driver._reported = True  # type: ignore[attr-defined]
-        sys.stderr.write("\r" + "".join(f"  real-time: {line}\n" for line in driver.realtime_report))
-    out = driver.last_output
-    sup = driver.supervisor
-    if out is None:
-        text = f"  {sup.state.value:<9} bring-up ..."
-    else:
-        text = (f"  t {out.t:7.2f} s  {sup.state.value:<9} q {out.q:+6.2f} rad  E_p {out.E_p:6.3f} J  "
-                f"P_act {out.P_act:+6.2f} W  K {out.K:5.3f}  D {out.D:6.4f}")
-    sys.stderr.write("\r" + text.ljust(100))
-    sys.stderr.flush()
+
+    def __init__(self) -> None:
+        self._reported = False  # the real-time settings were printed once
+
+    def __call__(self, driver: Driver) -> None:
+        if driver.last_output is not None and driver.realtime_report and not self._reported:
+            self._reported = True
+            sys.stderr.write("\r" + "".join(f"  real-time: {line}\n" for line in driver.realtime_report))
+        out = driver.last_output
+        sup = driver.supervisor
+        if out is None:
+            text = f"  {sup.state.value:<9} bring-up ..."
+        else:
+            text = (f"  t {out.t:7.2f} s  {sup.state.value:<9} q {out.q:+6.2f} rad  E_p {out.E_p:6.3f} J  "
+                    f"P_act {out.P_act:+6.2f} W  K {out.K:5.3f}  D {out.D:6.4f}")
+        sys.stderr.write("\r" + text.ljust(100))
+        sys.stderr.flush()
 
 
 def print_summary(result: RunResult, file=sys.stdout) -> None:
@@ -143,7 +149,7 @@ def run(args: argparse.Namespace) -> int:
     options = RunOptions(
         duration=args.duration, lockstep=lockstep, bus=bus, log_path=log_path,
         realtime=RealtimeSettings(fifo_priority=args.fifo_priority, cpu=args.cpu),
-        status=None if args.quiet else status_line, log_epoch=args.log_epoch,
+        status=None if args.quiet else StatusLine(), log_epoch=args.log_epoch,
         live=live_from_args(args), on_live=announce_live)
     mode = "lockstep" if lockstep else "real time"
     where = "built-in virtual rig" if bus is None else f"{bus[0]}:{bus[1]}"

@@ -15,8 +15,6 @@ import threading
 import time
 from types import FrameType
 
-import can
-
 from sea_hil.cli.common import (
     add_bus_arg,
     add_config_args,
@@ -28,6 +26,7 @@ from sea_hil.cli.common import (
     parse_bus,
 )
 from sea_hil.config.loading import load_scenario
+from sea_hil.host.bus import open_bus
 from sea_hil.log.writer import McapLogger
 from sea_hil.resources import CONFIG_DIR
 from sea_hil.rig.plant import Truth
@@ -98,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
         if live is not None:
             live.log("/sim/truth", time.time_ns(), truth)
 
-    bus = can.Bus(interface=interface, channel=channel, bitrate=config.rig.bus.bitrate)
+    bus = open_bus(interface, channel, config.rig.bus.bitrate)
     rig = VirtualRig(bus, config, scenario, lockstep=args.lockstep,
                      clock=time.monotonic if not args.lockstep else None, on_event=on_event,
                      on_truth=on_truth)

@@ -1,7 +1,8 @@
 """Clocks for the control loop: real time (monotonic, sleep-then-spin) or lockstep.
 
-Both expose ``now()`` in s and ``sleep_until(t)``.  The control loop computes
-absolute deadlines ``t0 + k * period`` (no drift) and sleeps to each.
+Both expose ``now()`` in s, ``sleep_until(t)``, ``wall_ns()`` for log records, ``perf()`` for
+compute times and ``command_delay()``: the host code is the same in both time bases.  The
+control loop computes absolute deadlines ``t0 + k * period`` (no drift) and sleeps to each.
 """
 
 from __future__ import annotations
@@ -42,6 +43,11 @@ class RealTimeClock:
         """Host time for log records, ns since the epoch."""
         return time.time_ns()
 
+    @staticmethod
+    def command_delay(t_sample: float, t_sent: float) -> float:
+        """s after its sample at which a command takes effect: when it was sent (bus latency aside)."""
+        return t_sent - t_sample
+
 
 class LockstepClock:
     """Simulated time: ``sleep_until`` jumps there and runs the ``on_advance`` hooks.
@@ -75,6 +81,11 @@ class LockstepClock:
     def wall_ns(self) -> int:
         """Log time in ns since the Unix epoch: ``epoch_ns`` + simulated time."""
         return self.epoch_ns + round(self._t * 1e9)
+
+    @staticmethod
+    def command_delay(t_sample: float, t_sent: float) -> float:
+        """0: the lockstep rig applies a command over the whole period after the Sync it answers."""
+        return 0.0
 
 
 @dataclass
@@ -143,3 +154,6 @@ class RealtimeSettings:
         if self._saved_interval is not None:
             sys.setswitchinterval(self._saved_interval)
             self._saved_interval = None
+
+
+Clock = RealTimeClock | LockstepClock

@@ -1,0 +1,43 @@
+"""Opening a python-can bus, with one clear error when it cannot be opened.
+
+Any python-can interface works (``socketcan``, ``pcan``, ``kvaser``, ``udp_multicast``,
+``remote``, ``virtual``, ...).  A bus that cannot be opened raises
+:class:`~sea_hil.errors.BusError` naming the bus and the cause -- e.g. a kernel without
+SocketCAN, an unknown interface, a server that refuses the connection -- instead of a
+traceback from deep inside python-can.
+"""
+
+from __future__ import annotations
+
+import errno
+from typing import Any
+
+import can
+
+from sea_hil.errors import BusError
+
+#: interfaces that take no bit rate (they are not CAN controllers)
+NO_BITRATE = frozenset({"virtual", "remote", "udp_multicast"})
+
+
+def open_bus(interface: str, channel: str, bitrate: int | None = None, **kwargs: Any) -> can.BusABC:
+    """``can.Bus(interface, channel, ...)``, or :class:`BusError` saying why it cannot be opened."""
+    options = dict(kwargs)
+    if bitrate is not None and interface not in NO_BITRATE:
+        options["bitrate"] = bitrate
+    where = f"{interface}:{channel}"
+    try:
+        return can.Bus(interface=interface, channel=channel, **options)
+    except OSError as exc:
+        if exc.errno == errno.EAFNOSUPPORT and interface == "socketcan":
+            raise BusError(f"{where}: this kernel has no SocketCAN (AF_CAN); see 'Without SocketCAN' "
+                           "in the README") from None
+        if exc.errno in (errno.ENODEV, errno.ENXIO):
+            raise BusError(f"{where}: no such CAN interface (is it up? `ip link show {channel}`)") from None
+        raise BusError(f"{where}: cannot open the bus: {exc.strerror or exc}") from None
+    except (can.CanError, ValueError, ImportError) as exc:
+        text = str(exc).strip() or type(exc).__name__
+        if "unknown interface" in text.lower() or "not implemented" in text.lower():
+            known = ", ".join(sorted(can.VALID_INTERFACES))
+            raise BusError(f"{where}: python-can has no interface {interface!r} (known: {known})") from None
+        raise BusError(f"{where}: cannot open the bus: {text}") from None

@@ -1,0 +1,119 @@
+"""One control cycle, as plain calls on the pure core: sample -> control -> supervise -> command.
+
+:meth:`ControlCycle.step` takes what one Sync brought back (:class:`~sea_hil.host.link.Exchange`)
+and what the host knows of the rig's health (:class:`Health`), runs the safety controller and
+the supervisor, and returns their output; :meth:`ControlCycle.command` builds the AmpCommand
+that follows from the decision (building it apart from sending it, so it is tested without a
+bus).  No bus, clock or log in here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from sea_hil.config.model import Config
+from sea_hil.control.controller import ControlOutput, SafetyController, Sample
+from sea_hil.control.reference import REGULATION, Reference
+from sea_hil.host.link import Exchange
+from sea_hil.protocol.frames import AmpCommand, AmpState, EncoderFeedback
+from sea_hil.protocol.units import CountUnwrapper, EncoderScale
+from sea_hil.safety.supervisor import Decision, Observation, Supervisor
+
+
+@dataclass(frozen=True, slots=True)
+class Health:
+    """What the host shell knows of the rig's health this cycle (times in s)."""
+
+    heartbeat_node: str = ""  # the watched node heard from longest ago
+    heartbeat_age: float = 0.0
+    emergency: str = ""
+    bus_error: str = ""
+    stalled: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class SupervisorRecord:
+    """Supervisor state for the log (/safety/supervisor)."""
+
+    t: float
+    state: str
+    reason_code: int
+    reason: str
+    reason_text: str
+    stop_category: int | None  # None while no stop is in progress
+    changed: bool
+
+
+class ControlCycle:
+    """The pure core of one axis: unwrapping, safety controller, supervisor, command."""
+
+    def __init__(self, config: Config, supervisor: Supervisor, counts_modulo: int, rejected_modulo: int,
+                 reference: Callable[[float], Reference] | None = None) -> None:
+        self.config = config
+        self.controller = SafetyController(config)
+        self.supervisor = supervisor
+        self.scale = EncoderScale.from_rig(config.rig)
+        self.reference = reference or (lambda t: REGULATION)
+        self.motor = CountUnwrapper(counts_modulo)
+        self.load = CountUnwrapper(counts_modulo)
+        self._rejected_modulo = rejected_modulo
+        self._rejected_baseline = 0
+
+    def take_counts(self, fb: EncoderFeedback) -> tuple[int, int]:
+        """Unwrapped (motor, load) counts of a fresh sample (also during bring-up)."""
+        return self.motor.update(fb.motor_counts), self.load.update(fb.load_counts)
+
+    def set_rejected_baseline(self, rejected_commands: int) -> None:
+        """AmpStatus.RejectedCommands at the start of the run (new rejections stop the run)."""
+        self._rejected_baseline = rejected_commands
+
+    def step(self, t: float, t_bringup: float, exchange: Exchange, health: Health, decision: Decision,
+             overrun: bool, latency: float) -> tuple[ControlOutput, Decision]:
+        """Controller and supervisor for one cycle.
+
+        ``t``: the sample instant in s since the loop started (the reference trajectory's time);
+        ``t_bringup``: the same instant in the supervisor's time base (s since bring-up started);
+        ``decision``: the previous cycle's (it says whether this one runs the category-1 stop);
+        ``latency``: s after its sample at which the previous command took effect.
+        """
+        fb, st = exchange.feedback, exchange.status
+        if fb is not None:
+            motor, load = self.take_counts(fb)
+        else:
+            motor, load = self.motor.value, self.load.value
+        sample = Sample(t=t, motor_counts=motor, load_counts=load, valid=fb is not None,
+                        reference=self.reference(t), latency=latency)
+        output = self.controller.step(sample, stop=decision.dissipative_stop)
+        rejected_delta = 0
+        if st is not None:
+            rejected_delta = (st.rejected_commands - self._rejected_baseline) % self._rejected_modulo
+            self._rejected_baseline = st.rejected_commands
+        obs = Observation(
+            t=t_bringup, feedback_ok=fb is not None,
+            encoder_error=fb is not None and (fb.motor_error or fb.load_error),
+            q=self.scale.q(load), theta=self.scale.theta(motor), tau=output.tau,
+            tau_m_applied=output.tau_m_applied,
+            heartbeat_age=health.heartbeat_age, heartbeat_node=health.heartbeat_node,
+            amp_fault=st is not None and st.state is AmpState.FAULT,
+            amp_enabled=st is None or st.state is AmpState.ENABLED,
+            amp_status_ok=st is not None,
+            rejected_commands_delta=rejected_delta,
+            emergency=health.emergency, bus_error=health.bus_error,
+            overrun=overrun, E_p=output.E_p, P_act=output.P_act, active=output.active,
+            stalled=health.stalled)
+        return output, self.supervisor.step(obs)
+
+    @staticmethod
+    def command(decision: Decision, output: ControlOutput | None, cycle: int) -> AmpCommand:
+        """The AmpCommand that answers Sync ``cycle``: the current, or a disable when torque is off."""
+        if decision.torque_enabled and output is not None:
+            return AmpCommand(current=output.current, enable=True, sync_echo=cycle)
+        return AmpCommand(current=0.0, enable=False, sync_echo=cycle)
+
+    def record(self, t: float, changed: bool) -> SupervisorRecord:
+        """The supervisor's state for the log; ``t`` in s since bring-up."""
+        sup = self.supervisor
+        return SupervisorRecord(t=t, state=sup.state.value, reason_code=int(sup.reason),
+                                reason=sup.reason.name, reason_text=sup.text,
+                                stop_category=sup.stop_category, changed=changed)
