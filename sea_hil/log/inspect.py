@@ -18,10 +18,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import cantools
-
 from sea_hil.log.contract import LOG_TOPIC, RX_TOPIC, TX_TOPIC
 from sea_hil.log.reader import LOG_TIME, Log
+from sea_hil.protocol.dbc import axis_bits, load_dbc
+from sea_hil.protocol.e2e import COUNTER_MODULO, COUNTER_SIGNAL, counter_advance
 from sea_hil.resources import DBC_PATH
 
 EXPLAIN_WORDS = re.compile(r"inject|drop|lost|loss|gap|corrupt|fault|stale|e2e", re.IGNORECASE)
@@ -118,8 +118,8 @@ def analyse(path: Path | str, dbc_path: Path | str = DBC_PATH) -> Report:
                if EXPLAIN_WORDS.search(str(e.get("message", "")))]
 
     # -- frames: rates, E2E, alive counters
-    db = cantools.database.load_file(str(dbc_path))
-    axis_bits = int(db.dbc.attributes["AxisFieldBits"].value) if db.dbc else 0
+    db = load_dbc(dbc_path)
+    bits = axis_bits(db, dbc_path)
     by_base = {m.frame_id: m for m in db.messages}
     for direction, topic in (("rx", RX_TOPIC), ("tx", TX_TOPIC)):
         frames = log.messages(topic)
@@ -131,7 +131,7 @@ def analyse(path: Path | str, dbc_path: Path | str = DBC_PATH) -> Report:
                 key = f"{direction} {f.get('name') or f['id_hex']}: {e2e}"
                 rep.e2e_failures[key] = rep.e2e_failures.get(key, 0) + 1
         for fid, fs in sorted(per_id.items()):
-            msg_def = by_base.get(fid & ~((1 << axis_bits) - 1))
+            msg_def = by_base.get(fid & ~((1 << bits) - 1))
             t0, t1 = fs[0][LOG_TIME], fs[-1][LOG_TIME]
             rate = (len(fs) - 1) / ((t1 - t0) / 1e9) if len(fs) > 1 and t1 > t0 else None
             rep.frames.append({"direction": direction, "id": fid, "name": msg_def.name if msg_def else None,
@@ -180,8 +180,6 @@ def analyse(path: Path | str, dbc_path: Path | str = DBC_PATH) -> Report:
 
 def _check_counters(rep: Report, direction: str, fid: int, msg_def: Any, frames: list[dict[str, Any]],
                     explain: list[tuple[int, str]], topic_drops: int) -> None:
-    sig = msg_def.get_signal_by_name("AliveCounter")
-    modulo = 1 << sig.length
     last: int | None = None
     for f in frames:
         if f.get("is_error") or f.get("is_remote"):
@@ -190,11 +188,11 @@ def _check_counters(rep: Report, direction: str, fid: int, msg_def: Any, frames:
         if len(data) != msg_def.length:
             continue
         try:
-            counter = int(msg_def.decode(data, decode_choices=False)["AliveCounter"])
+            counter = int(msg_def.decode(data, decode_choices=False)[COUNTER_SIGNAL])
         except Exception:
             continue
         if last is not None:
-            delta = (counter - last) % modulo
+            delta = counter_advance(last, counter)
             if delta == 0:
                 rep.repeated_counters += 1
             elif delta > 1:
@@ -203,7 +201,7 @@ def _check_counters(rep: Report, direction: str, fid: int, msg_def: Any, frames:
                 if why is None and topic_drops:
                     why = f"logger dropped {topic_drops} records on this topic"
                 rep.counter_gaps.append(CounterGap(direction, fid, msg_def.name, (t - rep.start_ns) / 1e9,
-                                                   (last + 1) % modulo, counter, delta - 1, why))
+                                                   (last + 1) % COUNTER_MODULO, counter, delta - 1, why))
         last = counter
 
 

@@ -39,6 +39,11 @@ def e2e_crc(arbitration_id: int, data: bytes) -> int:
 # ------------------------------------------------------------------- alive counters
 
 
+def counter_advance(last: int, counter: int) -> int:
+    """How far an alive counter advanced from ``last`` (0: repeated, 1: next, n: n - 1 frames lost)."""
+    return (counter - last) % COUNTER_MODULO
+
+
 class CounterMonitor:
     """Per-frame-ID alive-counter check on the receiving side.
 
@@ -58,7 +63,7 @@ class CounterMonitor:
         if last is None:
             self._last[frame_id] = counter
             return CounterVerdict.INITIAL
-        delta = (counter - last) % COUNTER_MODULO
+        delta = counter_advance(last, counter)
         if delta == 0:
             return CounterVerdict.REPEATED
         if delta > self.max_delta:
