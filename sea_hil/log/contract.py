@@ -20,6 +20,7 @@ import can
 import cantools
 
 from sea_hil.protocol.dbc import axis_bits, load_dbc
+from sea_hil.protocol.packing import MessagePacker
 from sea_hil.resources import DBC_PATH
 
 PART_SUFFIX = ".part"
@@ -316,6 +317,7 @@ class FrameDecoder:
         self.db = load_dbc(dbc_path)
         self.axis_bits = axis_bits(self.db, dbc_path)
         self._by_base = {m.frame_id: m for m in self.db.messages}
+        self._packers = {m.name: MessagePacker(m) for m in self.db.messages}
         self._units = {m.name: {s.name: s.unit for s in m.signals if s.unit} for m in self.db.messages}
 
     def message_for(self, frame_id: int) -> cantools.database.Message | None:
@@ -327,24 +329,21 @@ class FrameDecoder:
         message = self.message_for(frame_id)
         if message is None or len(data) != message.length:
             return None
-        try:
-            signals = message.decode(data, decode_choices=True, scaling=True)
-        except Exception:
-            return None
+        packer = self._packers[message.name]
         out: dict[str, Any] = {"id": frame_id, "axis": frame_id & ((1 << self.axis_bits) - 1),
                                "e2e": e2e}
         units = self._units[message.name]
         if units:
             out["units"] = units
-        for name, value in signals.items():
-            if isinstance(value, cantools.database.namedsignalvalue.NamedSignalValue):
-                out[name] = value.name
-                out[f"{name}_value"] = value.value
-            elif message.get_signal_by_name(name).choices:  # a value outside the value table
-                out[name] = str(to_jsonable(value))
-                out[f"{name}_value"] = to_jsonable(value)
-            else:
-                out[name] = to_jsonable(value)
+        choices = packer.choices
+        for name, value in packer.decode(data).items():
+            table = choices.get(name)
+            if table is None:
+                out[name] = value
+            else:  # the label, or the number as text outside the table; the number for plots
+                label = table.get(int(value))
+                out[name] = label if label is not None else str(value)
+                out[f"{name}_value"] = value
         return message.name, out
 
 

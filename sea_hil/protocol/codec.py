@@ -37,6 +37,7 @@ from sea_hil.protocol.frames import (
     RejectReason,
     dbc_name,
 )
+from sea_hil.protocol.packing import MessagePacker
 from sea_hil.resources import DBC_PATH
 
 
@@ -68,6 +69,7 @@ class Codec:
             if m.length != 8:
                 raise ProtocolError(f"{m.name}: expected 8 data bytes, DBC says {m.length}")
             self._by_id[m.frame_id + axis] = m
+        self._packers = {m.name: MessagePacker(m) for m in self.db.messages}
         for name in [*PAYLOAD_TYPES, *HEARTBEAT_NAMES.values()]:
             if name not in self._by_name:
                 raise ProtocolError(f"{self.dbc_path}: message {name} missing")
@@ -122,13 +124,13 @@ class Codec:
         """A classic 8-byte frame for ``payload`` with alive counter and CRC set."""
         name = dbc_name(payload)
         msg_def = self._by_name[name]
-        sig = payload.signals()
+        sig: dict[str, Any] = payload.signals()
         if name == EncoderFeedback.DBC_NAME:  # counts wrap modulo 2^bits (see PROTOCOL.md)
             sig["MotorCounts"] %= self.counts_modulo
             sig["LoadCounts"] %= self.counts_modulo
         sig[COUNTER_SIGNAL] = counter % COUNTER_MODULO
         sig[CRC_SIGNAL] = 0
-        data = bytearray(msg_def.encode(sig, strict=False))
+        data = bytearray(self._packers[name].encode(sig))
         frame_id = msg_def.frame_id + self.axis
         data[0] = e2e_crc(frame_id, data)
         return can.Message(arbitration_id=frame_id, data=data, is_extended_id=False,
@@ -162,7 +164,7 @@ class Codec:
                             f"{msg_def.name} (0x{fid:03X}): CRC 0x{data[0]:02X}, expected 0x{expected:02X}",
                             ts, msg_def.name)
         try:
-            sig = msg_def.decode(data, decode_choices=False, scaling=True)
+            sig = self._packers[msg_def.name].decode(data)
             node = self._heartbeat_node.get(fid)
             if node is not None:
                 payload: Payload = Heartbeat.from_signals_for(node, sig)
@@ -173,9 +175,13 @@ class Codec:
                             f"{msg_def.name} (0x{fid:03X}): {exc}", ts, msg_def.name)
         return Received(fid, msg_def.name, payload, int(sig[COUNTER_SIGNAL]), ts)
 
-    def decode_signals(self, msg: can.Message) -> dict[str, Any]:
-        """Raw cantools decode with choice labels (for logs); may raise."""
-        return self._by_id[msg.arbitration_id].decode(bytes(msg.data), decode_choices=True)
+    def decode_signals(self, msg: can.Message) -> dict[str, int | float]:
+        """Scaled signal values of a frame of this axis (no E2E check); KeyError for an unknown ID."""
+        return self.packer(msg.arbitration_id).decode(bytes(msg.data))
+
+    def packer(self, name_or_id: str | int) -> MessagePacker:
+        """The compiled packer of a DBC message (by name or frame ID of this axis)."""
+        return self._packers[name_or_id if isinstance(name_or_id, str) else self._by_id[name_or_id].name]
 
 
 class Endpoint:
