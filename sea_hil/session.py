@@ -26,11 +26,10 @@ from sea_hil.errors import BringupError
 from sea_hil.host.bus import open_bus
 from sea_hil.host.clock import LockstepClock, RealTimeClock, RealtimeSettings
 from sea_hil.host.driver import Driver
-from sea_hil.host.lockstep import LockstepBus
+from sea_hil.host.lockstep import InProcessChannel, LockstepBus
 from sea_hil.host.stats import RunSummary
 from sea_hil.log.live import LiveSettings
 from sea_hil.log.process import ProcessMcapLogger
-from sea_hil.log.writer import McapLogger
 from sea_hil.resources import DBC_PATH
 from sea_hil.rig.plant import Truth
 
@@ -75,8 +74,8 @@ class RunResult:
 
 def _open_logger(path: Path | None, config: Config, scenario: Scenario, interface: str, channel: str,
                  clock: LockstepClock | RealTimeClock, reproducible: bool,
-                 live: LiveSettings | None) -> McapLogger | ProcessMcapLogger:
-    """Thread writer in lockstep (deterministic, no deadlines); a writer process in real time."""
+                 live: LiveSettings | None) -> ProcessMcapLogger:
+    """The run's logger, started (its file opens in the writer process; wait_ready() before use)."""
     meta = {  # the logger adds sea-hil version, git revision and the DBC's sha256
         "sea-hil": {
             "interface": interface,
@@ -89,15 +88,13 @@ def _open_logger(path: Path | None, config: Config, scenario: Scenario, interfac
         },
     }
     attachments = [("config.yaml", dump_config(config).encode(), "application/yaml")]
-    logger: McapLogger | ProcessMcapLogger
-    if clock.lockstep:
-        logger = McapLogger(path, metadata=meta, attachments=attachments, dbc_path=DBC_PATH,
-                            start_time_ns=clock.epoch_ns if reproducible else None,
-                            frame_time_offset_ns=clock.epoch_ns, backpressure=True, live=live)
-    else:
-        logger = ProcessMcapLogger(path, metadata=meta, attachments=attachments, dbc_path=DBC_PATH,
-                                   live=live)
-    logger.start()
+    # The writer runs in a process of its own (the log on the other core) in both time bases; a
+    # lockstep run waits for it instead of dropping (backpressure) and may be made reproducible.
+    logger = ProcessMcapLogger(path, metadata=meta, attachments=attachments, dbc_path=DBC_PATH, live=live,
+                               backpressure=clock.lockstep,
+                               start_time_ns=clock.epoch_ns if reproducible else None,
+                               frame_time_offset_ns=clock.epoch_ns)
+    logger.start(wait=False)  # the writer starts up while the rig and the driver are built
     return logger
 
 
@@ -115,9 +112,13 @@ def run_session(config: Config, scenario: Scenario, options: RunOptions) -> RunR
     if in_process:
         # a private channel per session (parallel runs never share a bus); logged as "in-process"
         interface, channel = "virtual", "in-process"
-        private = f"sea-hil-{uuid.uuid4().hex[:8]}"
-        host_bus = can.Bus(interface=interface, channel=private, preserve_timestamps=lockstep)
-        rig_bus = can.Bus(interface=interface, channel=private, preserve_timestamps=lockstep)
+        if lockstep:
+            wire = InProcessChannel(channel)
+            host_bus, rig_bus = wire.endpoint(), wire.endpoint()
+        else:  # two threads: python-can's thread-safe virtual interface
+            private = f"sea-hil-{uuid.uuid4().hex[:8]}"
+            host_bus = can.Bus(interface=interface, channel=private)
+            rig_bus = can.Bus(interface=interface, channel=private)
     else:
         assert options.bus is not None
         interface, channel = options.bus
@@ -141,8 +142,6 @@ def run_session(config: Config, scenario: Scenario, options: RunOptions) -> RunR
         if options.log_path is not None or options.live is not None:
             logger = _open_logger(options.log_path, config, scenario, interface, channel, clock,
                                   reproducible=options.log_epoch is not None, live=options.live)
-            if options.on_live is not None and logger.live_url:
-                options.on_live(logger.live_url)
         if in_process:
             assert rig_bus is not None
             lg = logger
@@ -168,6 +167,10 @@ def run_session(config: Config, scenario: Scenario, options: RunOptions) -> RunR
                         reference=ReferenceTrajectory(scenario.config.reference),
                         channel=f"{interface}:{channel}",
                         realtime=None if lockstep else options.realtime)
+        if logger is not None:
+            logger.wait_ready()
+            if options.on_live is not None and logger.live_url:
+                options.on_live(logger.live_url)
         if options.status is not None:
             status_thread = threading.Thread(target=_status_loop, args=(options.status, driver, status_stop),
                                              name="sea-hil-status", daemon=True)

@@ -1,8 +1,8 @@
 """Issue 6: the MCAP log of a lockstep run, checked end to end against independent sources.
 
 One run of the paper's scenario (3 s, lockstep) is logged once (module fixture) while every
-frame either side puts on the shared virtual channel is recorded independently (VirtualBus.send
-is wrapped). The log is then read with the official ``mcap`` reader, validated against the JSON
+frame either side puts on the shared in-process channel is recorded independently (the channel's
+delivery is wrapped). The log is then read with the official ``mcap`` reader, validated against the JSON
 schemas stored in it, decoded again with cantools straight from the DBC, and inspected with
 ``sea-hil inspect``.
 """
@@ -15,8 +15,6 @@ import hashlib
 import json
 from pathlib import Path
 
-import can
-import can.interfaces.virtual
 import cantools
 import jsonschema
 import pytest
@@ -27,6 +25,7 @@ from sea_hil import __version__
 from sea_hil.cli import main as sea_hil_main
 from sea_hil.config.loading import load_config
 from sea_hil.config.model import Config
+from sea_hil.host.lockstep import InProcessChannel
 from sea_hil.log.contract import value_schema
 from sea_hil.session import RunOptions, RunResult, run_session
 
@@ -64,16 +63,16 @@ def run(tmp_path_factory) -> LoggedRun:
     from sea_hil.config.loading import load_scenario
 
     on_bus: list[tuple[int, bytes]] = []
-    original_send = can.interfaces.virtual.VirtualBus.send
+    original_deliver = InProcessChannel._deliver
 
-    def recording_send(self, msg, timeout=None):
+    def recording_deliver(self, sender, msg):
         on_bus.append((msg.arbitration_id, bytes(msg.data)))
-        return original_send(self, msg, timeout)
+        return original_deliver(self, sender, msg)
 
     config = load_config()
     path = tmp_path_factory.mktemp("log-e2e") / "paper.mcap"
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(can.interfaces.virtual.VirtualBus, "send", recording_send)
+        mp.setattr(InProcessChannel, "_deliver", recording_deliver)
         result = run_session(config, load_scenario("paper-pull-release"),
                              RunOptions(duration=DURATION, log_path=path))
     assert result.ok and not result.bringup_error, (result.summary.reason, result.bringup_error)

@@ -18,6 +18,7 @@ The wrapped bus must be a bus whose ``recv(timeout=0)`` returns each pending fra
 
 from __future__ import annotations
 
+import collections
 from collections.abc import Callable
 
 import can
@@ -74,3 +75,57 @@ class LockstepBus(can.BusABC):
     def shutdown(self) -> None:
         super().shutdown()
         self.inner.shutdown()
+
+
+class InProcessChannel:
+    """A CAN channel between buses of one process, for lockstep runs: no threads, no deep copies.
+
+    Each :meth:`endpoint` is a ``can.BusABC`` that receives what the other endpoints send, in
+    order, as a fresh ``can.Message`` (timestamp, ID, flags and data bytes carried over; the
+    sender keeps its own object).  python-can's ``virtual`` interface does the same with a
+    thread-safe queue and a deep copy per receiver (a fifth of a lockstep cycle); lockstep needs
+    neither, as everything runs on one thread.  Real-time in-process runs use ``virtual``.
+    """
+
+    def __init__(self, name: str = "in-process") -> None:
+        self.name = name
+        self._endpoints: list[_ChannelBus] = []
+
+    def endpoint(self) -> can.BusABC:
+        """A new bus on this channel."""
+        bus = _ChannelBus(self)
+        self._endpoints.append(bus)
+        return bus
+
+    def _deliver(self, sender: _ChannelBus, msg: can.Message) -> None:
+        for bus in self._endpoints:
+            if bus is not sender and not bus.closed:
+                bus.pending.append(can.Message(
+                    timestamp=msg.timestamp, arbitration_id=msg.arbitration_id,
+                    is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
+                    is_error_frame=msg.is_error_frame, is_fd=msg.is_fd, dlc=msg.dlc,
+                    data=bytes(msg.data), channel=self.name, is_rx=True, check=False))
+
+
+class _ChannelBus(can.BusABC):
+    """One endpoint of an :class:`InProcessChannel`."""
+
+    def __init__(self, channel: InProcessChannel) -> None:
+        self._channel = channel
+        self.pending: collections.deque[can.Message] = collections.deque()
+        self.closed = False
+        self.channel_info = f"in-process:{channel.name}"
+        super().__init__(channel=channel.name)
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        if self.closed:
+            raise can.CanOperationError(f"{self.channel_info}: bus is shut down")
+        self._channel._deliver(self, msg)
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        # one thread: nothing can arrive while waiting, so never wait (LockstepBus advances time)
+        return (self.pending.popleft() if self.pending else None), False
+
+    def shutdown(self) -> None:
+        self.closed = True
+        super().shutdown()

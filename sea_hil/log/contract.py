@@ -12,12 +12,14 @@ import base64
 import dataclasses
 import enum
 import math
-from collections.abc import Iterable, Mapping
+import operator
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any, Protocol
 
 import can
 import cantools
+import orjson
 
 from sea_hil.protocol.dbc import axis_bits, load_dbc
 from sea_hil.protocol.packing import MessagePacker
@@ -293,15 +295,54 @@ def to_jsonable(value: Any) -> Any:
 
 
 def project(spec: TopicSpec, record: Any) -> dict[str, Any]:
-    """The JSON object written for ``record`` on a topic with ``spec``."""
+    """The JSON object written for ``record`` on a topic with ``spec`` (plain values)."""
     if isinstance(record, Mapping):
         return to_jsonable(record)
     if dataclasses.is_dataclass(record) and not isinstance(record, type):
-        if spec.project and spec.fields:
-            return {name: to_jsonable(getattr(record, name)) for name in spec.fields
-                    if hasattr(record, name)}
-        return to_jsonable(record)
+        names, getter = _getter(spec, type(record))
+        return to_jsonable(dict(zip(names, getter(record), strict=True)))
     raise TypeError(f"record of type {type(record).__name__} is neither a dict nor a dataclass")
+
+
+#: values orjson writes as sea-hil means them (NaN and inf as null); anything else goes through
+#: :func:`to_jsonable` first (enums, bytes, numpy, nested dataclasses)
+_PLAIN = frozenset({float, int, bool, str, type(None)})
+_GETTERS: dict[tuple[str, type], tuple[tuple[str, ...], Callable[[Any], tuple[Any, ...]]]] = {}
+
+
+def _getter(spec: TopicSpec, kind: type) -> tuple[tuple[str, ...], Callable[[Any], tuple[Any, ...]]]:
+    """(field names, getter of their values as a tuple) a ``kind`` record is projected to."""
+    key = (spec.schema_name, kind)
+    found = _GETTERS.get(key)
+    if found is None:
+        have = [f.name for f in dataclasses.fields(kind)]
+        names = tuple(n for n in spec.fields if n in have) if spec.project and spec.fields else tuple(have)
+        get = operator.attrgetter(*names) if names else (lambda r: ())
+        getter = get if len(names) != 1 else (lambda r: (get(r),))
+        found = _GETTERS[key] = (names, getter)
+    return found
+
+
+def record_json(spec: TopicSpec, record: Any) -> bytes:
+    """The JSON bytes of ``record`` on a topic with ``spec``: :func:`project`, serialised (fast path).
+
+    A dataclass of plain values (the per-cycle records) is serialised straight from its
+    attributes by orjson, which writes NaN and inf as null as :func:`to_jsonable` does.
+    """
+    if dataclasses.is_dataclass(record) and not isinstance(record, type):
+        names, getter = _getter(spec, type(record))
+        values = getter(record)
+        obj = dict(zip(names, values, strict=True))
+        plain = _PLAIN
+        if all(type(v) in plain for v in values):
+            return orjson.dumps(obj)
+        return orjson.dumps(to_jsonable(obj))
+    return orjson.dumps(project(spec, record))
+
+
+def plain_json(obj: Mapping[str, Any]) -> bytes:
+    """JSON bytes of a record sea-hil built from plain values (frames, decoded signals, events)."""
+    return orjson.dumps(obj)
 
 
 def ns_to_time(ns: int) -> dict[str, int]:

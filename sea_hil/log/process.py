@@ -1,178 +1,286 @@
-"""The MCAP logger in a process of its own, for real-time runs.
+"""The MCAP logger with its writer in a process of its own: the log on the other core.
 
-:class:`McapLogger`'s writer thread turns every record into JSON, decodes every CAN frame and
-compresses chunks: about 80 % of a core at 1 kHz, all of it under the interpreter lock that the
-control thread (and an in-process virtual rig) need too.  :class:`ProcessMcapLogger` has the same
-API, but its writer is a child process: the control thread only puts a small tuple on a bounded
-``multiprocessing`` queue (the pickling happens in the queue's feeder thread), so logging costs
-the control loop a few microseconds per record at any rate.
+A :class:`~sea_hil.log.writer.RecordWriter` turns every record into JSON, decodes every CAN frame
+and compresses chunks: in the host process that would take the interpreter lock from the control
+thread (and from an in-process virtual rig).  :class:`ProcessMcapLogger` has
+:class:`~sea_hil.log.writer.McapLogger`'s API, but its writer runs in a child process
+(``python -m sea_hil.log.process``, its own session, so the terminal's Ctrl-C never reaches it):
 
-Policies, as for :class:`McapLogger`: never block (``put_nowait``; a full queue drops the record,
-counts it per topic, and the counts go into the log's ``sea-hil.log_stats`` metadata at close);
-the file is ``<name>.mcap.part`` until a clean close renames it.  If the host process dies (kill
--9), the child notices within 0.1 s, writes what it already received and finishes the file, so
-the log ends where the host stopped.
+* the caller only appends a tuple to a bounded deque (a raw frame becomes a small
+  :class:`~sea_hil.log.writer.FrameData`);
+* a shipper thread sends the queued items to the child's stdin in batches (one pickle per
+  batch, so a record logged on several topics is pickled once), every ``ship_interval``;
+* the child writes them in order with the same writer code as the thread variant and answers
+  on its stdout.
+
+Policies, as for :class:`McapLogger`: never block (a full queue drops the record, counts it per
+topic, and the counts go into the log's ``sea-hil.log_stats`` metadata at close) unless
+``backpressure`` (lockstep) asks to wait; the file is ``<name>.mcap.part`` until a clean close
+renames it.  If the host process dies (even kill -9), the child sees its stdin close, writes what
+it already received and finishes the file, so the log ends where the host stopped (the items
+queued in the host, at most ``ship_interval`` of them, are lost with it).
 """
 
 from __future__ import annotations
 
+import collections
 import contextlib
-import multiprocessing
 import os
-import queue as queue_module
-import signal
+import pickle
+import selectors
+import struct
+import subprocess
+import sys
 import threading
+import time
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import can
 
+from sea_hil.errors import LogError
 from sea_hil.log.contract import LOG_TOPIC, RX_TOPIC, TX_TOPIC
-from sea_hil.log.live import LiveSettings
-from sea_hil.log.writer import McapLogger
-from sea_hil.resources import DBC_PATH
+from sea_hil.log.writer import EVENT, FRAME, RECORD, FrameData, LogSettings, RecordWriter
 
-_STOP = "__stop__"
-_PARENT_POLL = 0.1  # s
+_STOP = -1  # item kind: (STOP, drops by topic) ends the child
 _NICENESS = 10  # lower scheduling priority of the writer process
+_HEADER = struct.Struct("<I")  # length prefix of every pickled message on the pipes
+BATCH = 512  # items per batch at most
 
 
-def _child(path: str | None, kwargs: dict[str, Any], items: multiprocessing.Queue, results: Any,
-           parent: int) -> None:
-    """Writer process: move queued records into a thread-mode McapLogger until told to stop."""
-    # The terminal's Ctrl-C goes to the whole process group; the parent decides when the writer
-    # stops (it sends _STOP after the amplifier is disabled), so the writer ignores SIGINT.
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+def _send(stream: IO[bytes], obj: Any) -> None:
+    data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    stream.write(_HEADER.pack(len(data)) + data)
+    stream.flush()
+
+
+def _recv(stream: IO[bytes]) -> Any:
+    """One message, or raise EOFError when the other side has gone."""
+    head = stream.read(_HEADER.size)
+    if len(head) < _HEADER.size:
+        raise EOFError
+    size = _HEADER.unpack(head)[0]
+    data = stream.read(size)
+    if len(data) < size:
+        raise EOFError
+    return pickle.loads(data)
+
+
+def child_main() -> int:
+    """The writer process: settings, then batches on stdin until STOP or EOF; answers on stdout."""
     with contextlib.suppress(OSError):
         os.nice(_NICENESS)  # the control loop's wake-ups must win the CPU over the log writer
-    logger = McapLogger(None if path is None else Path(path), **kwargs)
+    inp, out = sys.stdin.buffer, sys.stdout.buffer
+    settings: LogSettings = _recv(inp)
+    writer = RecordWriter(settings)
     try:
-        logger.start()
+        writer.open()
     except Exception as exc:
-        results.send(("failed", repr(exc)))
-        return
-    results.send(("ready", logger.live_url))
+        _send(out, ("failed", repr(exc)))
+        return 1
+    _send(out, ("ready", writer.live_url))
     orphaned = False
-    while True:
-        try:
-            item = items.get(timeout=_PARENT_POLL)
-        except queue_module.Empty:
-            if os.getppid() != parent:
+    try:
+        while True:
+            try:
+                batch = _recv(inp)
+            except EOFError:
                 orphaned = True
                 break
-            continue
-        if item[0] == _STOP:
-            logger.add_drops(item[1])
-            break
-        kind, topic, *rest = item
-        if kind == "log":
-            logger.log(topic, *rest)
-        elif kind == "frame":
-            direction, msg, log_time_ns, channel, e2e = rest
-            logger.log_frame(direction, msg, log_time_ns, channel=channel, e2e=e2e)
-        else:
-            logger.event(*rest)
-    if orphaned:
-        logger.event(logger.last_time_ns, "ERROR", "host process died; log closed by the writer process")
-    try:
-        final = logger.close()
-        results.send((final, logger.written, logger.dropped, logger.flushed, ""))
+            if batch and batch[-1][0] == _STOP:
+                for item in batch[:-1]:
+                    writer.handle(item)
+                writer.add_drops(batch[-1][1])
+                break
+            for item in batch:
+                writer.handle(item)
+                if writer.flush_due():
+                    writer.flush()
+            if writer.flush_due():
+                writer.flush()
+        if orphaned:
+            writer.event(writer.last_time, "ERROR", "host process died; log closed by the writer process",
+                         "sea-hil.log")
+        final = writer.finish()
+        _send(out, ("done", final, writer.written, writer.dropped, writer.flushed))
+        return 0
     except Exception as exc:  # reported to the parent; the .part file stays for `sea-hil recover`
-        results.send((None, logger.written, logger.dropped, logger.flushed, repr(exc)))
+        writer.abort()
+        with contextlib.suppress(Exception):
+            _send(out, ("failed", repr(exc)))
+        return 1
 
 
 class ProcessMcapLogger:
-    """:class:`McapLogger`'s API with the writer in a child process (see the module docstring)."""
+    """:class:`~sea_hil.log.writer.McapLogger`'s API with the writer in a child process."""
 
-    def __init__(self, path: Path | str | None, *, metadata: dict[str, dict[str, str]] | None = None,
-                 attachments: list[tuple[str, bytes, str]] | None = None, queue_size: int = 1 << 16,
-                 flush_interval: float = 1.0, dbc_path: Path | str = DBC_PATH,
-                 live: LiveSettings | None = None) -> None:
-        self.path = None if path is None else Path(path)
+    def __init__(self, path: Path | str | None, *, backpressure: bool = False, ship_interval: float = 0.005,
+                 **settings: Any) -> None:
+        if "attachments" in settings:
+            settings["attachments"] = tuple(settings["attachments"] or ())
+        if settings.get("metadata") is None:
+            settings.pop("metadata", None)
+        self.settings = LogSettings(path=None if path is None else Path(path), **settings)
+        self.path = self.settings.path
+        self.queue_size = self.settings.queue_size
+        self.backpressure = backpressure
+        self.ship_interval = ship_interval
         self.live_url = ""
-        self._kwargs = {"metadata": metadata, "attachments": attachments, "queue_size": queue_size,
-                        "flush_interval": flush_interval, "dbc_path": Path(dbc_path), "live": live}
-        ctx = multiprocessing.get_context("spawn")  # never fork a process that runs threads
-        self._items: multiprocessing.Queue = ctx.Queue(maxsize=queue_size)
-        self._results, child_end = ctx.Pipe(duplex=False)
-        name = self.path.name if self.path is not None else "live"
-        self._process = ctx.Process(target=_child, name=f"mcap-writer:{name}", daemon=False,
-                                    args=(None if self.path is None else str(self.path), self._kwargs,
-                                          self._items, child_end, os.getpid()))
-        self._drop_lock = threading.Lock()
-        self._dropped_by_topic: dict[str, int] = {}
         self.dropped = 0
         self.written = 0
         self.flushed = 0
+        self._queue: collections.deque[tuple[Any, ...]] = collections.deque()
+        self._drop_lock = threading.Lock()
+        self._drops: dict[str, int] = {}
+        self._ship_stop = threading.Event()
+        self._shipper: threading.Thread | None = None
+        self._ship_error: BaseException | None = None
+        self._process: subprocess.Popen[bytes] | None = None
+        self._ready = False
         self._closed = False
 
-    # -- hot path
+    # -- hot path: append a tuple, nothing else
 
     def _put(self, item: tuple[Any, ...], topic: str) -> bool:
-        try:
-            self._items.put_nowait(item)
-            return True
-        except queue_module.Full:
+        if len(self._queue) >= self.queue_size:
+            if self.backpressure and self._shipper is not None:
+                while len(self._queue) >= self.queue_size and self._shipper.is_alive():
+                    time.sleep(1e-4)  # lockstep: no deadline to miss, so wait for the shipper
+                self._queue.append(item)
+                return True
             with self._drop_lock:
                 self.dropped += 1
-                self._dropped_by_topic[topic] = self._dropped_by_topic.get(topic, 0) + 1
+                self._drops[topic] = self._drops.get(topic, 0) + 1
             return False
+        self._queue.append(item)
+        return True
 
     def log(self, topic: str, log_time_ns: int, record: Any, publish_time_ns: int | None = None) -> bool:
         """Enqueue ``record`` (dict or dataclass) on ``topic``; False if dropped. Never blocks."""
-        return self._put(("log", topic, log_time_ns, record, publish_time_ns), topic)
+        return self._put((RECORD, topic, log_time_ns, publish_time_ns, record), topic)
 
     def log_frame(self, direction: str, msg: can.Message, log_time_ns: int, *, channel: str = "",
                   e2e: str = "") -> bool:
         """Enqueue a raw frame (``direction`` 'rx' or 'tx')."""
         topic = RX_TOPIC if direction == "rx" else TX_TOPIC
-        return self._put(("frame", topic, direction, msg, log_time_ns, channel, e2e), topic)
+        return self._put((FRAME, topic, log_time_ns, direction, FrameData.of(msg), channel, e2e), topic)
 
     def event(self, log_time_ns: int, level: str, text: str, name: str = "sea-hil") -> bool:
         """Enqueue a ``/log`` entry."""
-        return self._put(("event", LOG_TOPIC, log_time_ns, level, text, name), LOG_TOPIC)
+        return self._put((EVENT, LOG_TOPIC, log_time_ns, level, text, name), LOG_TOPIC)
 
     # -- lifecycle
 
-    def start(self, timeout: float = 60.0) -> None:
-        """Start the writer process and wait until it has opened ``<path>.part``.
+    def start(self, timeout: float = 60.0, wait: bool = True) -> None:
+        """Start the writer process (and, with ``wait``, wait until it has opened ``<path>.part``).
 
-        Waiting keeps the child's start-up (imports, file header) out of the first control cycles.
+        ``wait=False`` lets the caller prepare meanwhile and :meth:`wait_ready` later.
         """
+        if self._process is not None:
+            return
         if self.path is not None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._process.start()
-        state, detail = "no answer", f"no answer within {timeout:g} s"
-        with contextlib.suppress(EOFError, OSError):
-            if self._results.poll(timeout):
-                state, detail = self._results.recv()
-        if state != "ready":
-            self._process.join(timeout=5.0)
-            raise RuntimeError(f"{self.path or 'live view'}: MCAP writer process did not start: {detail}")
-        self.live_url = detail
+        self._process = subprocess.Popen(
+            [sys.executable, "-m", "sea_hil.log.process"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+            start_new_session=True)  # its own session: the terminal's Ctrl-C is the host's to handle
+        assert self._process.stdin is not None
+        _send(self._process.stdin, self.settings)
+        self._shipper = threading.Thread(target=self._ship, name="mcap-shipper", daemon=True)
+        self._shipper.start()
+        if wait:
+            self.wait_ready(timeout)
+
+    def _answer(self, timeout: float) -> tuple[Any, ...] | None:
+        """The child's next answer, or None after ``timeout`` s or when it has gone."""
+        assert self._process is not None and self._process.stdout is not None
+        with selectors.DefaultSelector() as sel:
+            sel.register(self._process.stdout, selectors.EVENT_READ)
+            if not sel.select(timeout):
+                return None
+        try:
+            answer: tuple[Any, ...] = _recv(self._process.stdout)
+        except EOFError:
+            return None
+        return answer
+
+    def wait_ready(self, timeout: float = 60.0) -> None:
+        """Wait for the writer process to have opened its file; :class:`LogError` if it could not."""
+        if self._ready or self._closed:
+            return
+        answer = self._answer(timeout) or ("failed", f"no answer within {timeout:g} s")
+        if answer[0] != "ready":
+            self._closed = True
+            self._stop_shipper()
+            self._kill()
+            raise LogError(f"{self.path or 'live view'}: MCAP writer process did not start: {answer[1]}")
+        self._ready = True
+        self.live_url = answer[1]
+
+    def _ship(self) -> None:
+        """Shipper thread: send the queued items to the child in batches."""
+        assert self._process is not None and self._process.stdin is not None
+        queue, stream = self._queue, self._process.stdin
+        try:
+            while True:
+                stopping = self._ship_stop.is_set()
+                while queue:
+                    n = min(len(queue), BATCH)
+                    _send(stream, [queue.popleft() for _ in range(n)])
+                if stopping:
+                    return
+                self._ship_stop.wait(self.ship_interval)
+        except BaseException as exc:  # the child went away: stop shipping, report at close
+            self._ship_error = exc
+
+    def _stop_shipper(self) -> None:
+        self._ship_stop.set()
+        if self._shipper is not None:
+            self._shipper.join()
+
+    def _kill(self) -> None:
+        if self._process is not None and self._process.poll() is None:
+            with contextlib.suppress(Exception):
+                self._process.kill()
+            with contextlib.suppress(Exception):
+                self._process.wait(timeout=5.0)
 
     def close(self, timeout: float = 60.0) -> Path | None:
-        """Send the drop counts and stop; the child drains, finishes and renames the file.
+        """Ship what is queued and the drop counts; the child drains, finishes and renames the file.
 
-        Returns the log's path (None without a file).
+        Returns the log's path (None without a file); :class:`LogError` if the writer failed.
         """
         if self._closed:
             return self.path
+        if self._process is None:
+            self.start(timeout)
+        assert self._process is not None and self._process.stdin is not None
+        self.wait_ready(timeout)
+        self._stop_shipper()
         with self._drop_lock:
-            drops = dict(self._dropped_by_topic)
-        self._items.put((_STOP, drops), timeout=timeout)
+            drops = dict(self._drops)
+        error = repr(self._ship_error) if self._ship_error is not None else ""
         final: Path | None = None
-        error = "the writer process ended without an answer"
-        with contextlib.suppress(EOFError, OSError):
-            if self._results.poll(timeout):
-                # the child's count includes the drops sent to it above
-                final, self.written, self.dropped, self.flushed, error = self._results.recv()
-        self._process.join(timeout=5.0)
-        if self._process.is_alive():
-            with contextlib.suppress(Exception):
-                self._process.kill()
+        with contextlib.suppress(OSError):
+            _send(self._process.stdin, [(_STOP, drops)])
+        answer = self._answer(timeout)
+        if answer is None:
+            error = error or f"the writer process gave no answer within {timeout:g} s"
+        elif answer[0] == "failed":
+            error = answer[1]
+        else:  # the child's count includes the drops sent to it above
+            _done, final, self.written, self.dropped, self.flushed = answer
+        with contextlib.suppress(Exception):
+            self._process.stdin.close()
+        try:
+            self._process.wait(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            self._kill()
         self._closed = True
         if error:
-            raise RuntimeError(f"{self.path}.part: MCAP writer process failed: {error}; "
-                               "data up to the last flush can be rebuilt with 'sea-hil recover'")
+            raise LogError(f"{self.path}.part: MCAP writer process failed: {error}; "
+                           "data up to the last flush can be rebuilt with 'sea-hil recover'")
         return final
+
+
+if __name__ == "__main__":
+    sys.exit(child_main())
