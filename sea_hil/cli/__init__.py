@@ -66,7 +66,7 @@ def exit_code_for(exc: SeaHilError) -> tuple[int, str]:
     """The documented exit code of an error, and what to call it."""
     for kind in type(exc).__mro__:
         if kind in EXIT_CODES:
-            return EXIT_CODES[kind]  # type: ignore[index]
+            return EXIT_CODES[kind]
     return EXIT_SAFETY_STOP, "error"
 
 

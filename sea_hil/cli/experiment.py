@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
         scenario = load_scenario(case.scenario, args.config_dir)
         duration = SHORT_DURATION if args.short else scenario.duration
 
-        def progress(driver: Driver, i=i, case=case, duration=duration) -> None:
+        def progress(driver: Driver, i: int = i, case: Case = case, duration: float = duration) -> None:
             out_ = driver.last_output
             t = out_.t if out_ is not None else 0.0
             sys.stderr.write(f"\r  run {i}/{len(CASES)} {case.title:<34} t {t:6.2f} / {duration:.1f} s"

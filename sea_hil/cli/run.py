@@ -13,6 +13,7 @@ import argparse
 import sys
 from datetime import datetime
 from pathlib import Path
+from typing import TextIO
 
 from sea_hil.cli.common import (
     add_bus_arg,
@@ -97,7 +98,7 @@ class StatusLine:
         sys.stderr.flush()
 
 
-def print_summary(result: RunResult, file=sys.stdout) -> None:
+def print_summary(result: RunResult, file: TextIO = sys.stdout) -> None:
     """A summary table of the run."""
     s: RunSummary = result.summary
     category = "" if s.stop_category is None else f", category {s.stop_category}"

@@ -72,7 +72,7 @@ def _convert(tp: Any, value: Any, meta: typing.Mapping[str, Any], source: str, k
             return None
         (inner,) = [a for a in args if a is not type(None)]
         return _convert(inner, value, meta, source, key)
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         return from_mapping(tp, value, source, key)
     if origin is tuple:
         if not isinstance(value, (list, tuple)):

@@ -66,12 +66,12 @@ def recover(src: Path | str, out: Path | str | None = None, *, force: bool = Fal
             channel_ids[cid] = w.register_channel(c.topic, c.message_encoding,
                                                   schema_ids.get(c.schema_id, 0), dict(c.metadata))
         kept = 0
-        for m in found.messages:
-            cid = channel_ids.get(m.channel_id)
-            if cid is None:  # channel record lost with a broken chunk: cannot be decoded
+        for msg in found.messages:
+            new_cid = channel_ids.get(msg.channel_id)
+            if new_cid is None:  # channel record lost with a broken chunk: cannot be decoded
                 continue
-            w.add_message(cid, log_time=m.log_time, data=m.data, publish_time=m.publish_time,
-                          sequence=m.sequence)
+            w.add_message(new_cid, log_time=msg.log_time, data=msg.data, publish_time=msg.publish_time,
+                          sequence=msg.sequence)
             kept += 1
         w.finish()
         f.flush()

@@ -316,12 +316,12 @@ class RecordWriter:
                 name, obj = decoded
                 obj["direction"] = direction
                 dtopic = DECODED_PREFIX + name
-                spec = self._decoded_specs.get(dtopic)
-                if spec is None:
+                dspec = self._decoded_specs.get(dtopic)
+                if dspec is None:
                     message = self._decoder.message_for(msg.arbitration_id)
                     assert message is not None
-                    spec = self._decoded_specs[dtopic] = decoded_topic_spec(message)
-                self._write(dtopic, spec, log_time, publish, plain_json(obj))
+                    dspec = self._decoded_specs[dtopic] = decoded_topic_spec(message)
+                self._write(dtopic, dspec, log_time, publish, plain_json(obj))
         else:
             _, _, _, level, text, name = item
             self.event(log_time, level, text, name)

@@ -31,7 +31,7 @@ def crc8_sae_j1850(data: bytes) -> int:
     return calculate_crc8(data)
 
 
-def e2e_crc(arbitration_id: int, data: bytes) -> int:
+def e2e_crc(arbitration_id: int, data: bytes | bytearray) -> int:
     """The frame's E2E CRC: over the ID (2 bytes, little endian) and data bytes 1..7."""
     return crc8_sae_j1850(arbitration_id.to_bytes(2, "little") + bytes(data[1:]))
 

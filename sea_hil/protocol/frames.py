@@ -315,7 +315,7 @@ HEARTBEAT_NAMES = {Node.HOST: "HeartbeatHost", Node.ENCODER: "HeartbeatEncoder",
                    Node.AMPLIFIER: "HeartbeatAmplifier"}
 #: Each node that raises emergencies has a frame of its own (one sender, one alive counter per ID).
 EMERGENCY_NAMES = {Node.ENCODER: "EmergencyEncoder", Node.AMPLIFIER: "EmergencyAmplifier"}
-PAYLOAD_TYPES: dict[str, type] = {
+PAYLOAD_TYPES: dict[str, Any] = {  # DBC name -> payload class (has from_signals)
     t.DBC_NAME: t
     for t in (Sync, EncoderFeedback, AmpCommand, AmpStatus, Configure, FaultReset, Ack)
 }
