@@ -1,51 +1,32 @@
 """The virtual rig: encoder and amplifier firmware on a ``can.BusABC``, around :class:`Plant`.
 
-The two nodes speak only DBC frames through :class:`sea_hil.protocol.Codec`. This docstring is
-the firmware's behaviour as implemented (for ``firmware_protocol/PROTOCOL.md``):
+The two nodes speak only DBC frames through :class:`sea_hil.protocol.Codec` and behave as
+``firmware_protocol/PROTOCOL.md`` says. :class:`VirtualRig` wires the parts, each documented
+where it is implemented:
+
+* :mod:`.amplifier` -- the amplifier firmware: states, latched faults, watchdogs, Configure,
+  FaultReset, rejected-command count, the held setpoint;
+* :mod:`.encoder_board` -- the encoder node: counts sampled on Sync, its heartbeat state;
+* :mod:`.faults` -- the fault injection schedule; :mod:`.faulty_bus` -- the transmit-side faults;
+* :mod:`.plant`, :mod:`.world` -- the SEA dynamics and what the scenario does to the load.
 
 Receiving. Every host frame is checked for length, E2E CRC and alive counter (``Endpoint``,
-max counter advance 3). Only a valid, fresh frame is acted on; a rejected AmpCommand (bad CRC,
-repeated or out-of-sequence counter, undecodable) is counted in ``AmpStatus.RejectedCommands``
-(mod 256) and does NOT feed the command watchdog. ``AmpCommand.SyncEcho`` is not checked.
+max counter advance 3). Only a valid, fresh frame is acted on; a rejected one is handed to the
+amplifier, which counts a rejected AmpCommand in ``AmpStatus.RejectedCommands`` (it does NOT feed
+the command watchdog) and answers a rejected Configure or FaultReset with Ack BAD_E2E.
+``AmpCommand.SyncEcho`` is not checked. Frames of other nodes are ignored.
 
 Sync. On each valid Sync the plant advances (lockstep: exactly one control period, except on
 the very first Sync, which samples t = 0; real time: the plant runs continuously), the
-watchdogs are evaluated, then the encoder node answers ``EncoderFeedback`` (counts = floor of the
-true angle, ``protocol.EncoderScale``; SyncEcho = CycleCounter mod 256) and the amplifier node
-``AmpStatus`` (state, actual current, latched faults, rejected-command count, SyncEcho, supply
-voltage). An invalid Sync is ignored: no advance, no answer.
-
-Amplifier states. DISABLED (power-on; current 0) -> ENABLED on a valid AmpCommand with Enable=1
-and no latched fault; ENABLED -> DISABLED on Enable=0; any fault -> FAULT (power stage off: the
-current is 0 at once). The current setpoint is clamped to the configured CurrentLimit (and the
-hardware's ``amplifier.current_limit``), follows a first-order lag and is held (ZOH) until the
-next valid command.
-
-Watchdogs (evaluated on every frame and every pump, in ``clock()`` time):
-* command watchdog, armed while ENABLED: no valid, fresh AmpCommand for ``CommandTimeout``
-  (power-on default ``amplifier.command_timeout``) -> latch COMMAND_TIMEOUT;
-* host heartbeat, armed from the first valid HeartbeatHost: none for ``HostHeartbeatTimeout``
-  -> latch HOST_HEARTBEAT_LOST (in any state);
-* overvelocity: |theta_dot| > ``amplifier.max_velocity`` -> OVERVELOCITY;
-* overcurrent: |current| above the configured limit (only reachable by injection) -> OVERCURRENT.
-Every fault edge (raised or cleared) sends ``Emergency`` (NodeId AMPLIFIER, ErrorCode of that
-fault, FaultBits = all latched bits after the edge, Active).
-
-Configure (valid): Ack ACCEPTED and applied only when DISABLED; WRONG_STATE otherwise;
-OUT_OF_RANGE when CurrentLimit is 0 or above the hardware limit, or a timeout is outside its
-DBC range. FaultReset (valid): each latched
-fault whose cause is gone is cleared (command timeout: a valid AmpCommand arrived within the
-timeout; host heartbeat: one arrived within its timeout; overvelocity: speed below the limit;
-injected faults: when their injection window has ended); Ack ACCEPTED when none is left (state
-DISABLED: the next Enable=1 command enables), CAUSE_ACTIVE otherwise (state stays FAULT). A
-Configure or FaultReset with bad CRC or a stale counter gets Ack BAD_E2E (AckedCounter = the
-frame's counter nibble).
+injections and watchdogs are evaluated, then the encoder node answers ``EncoderFeedback``
+(SyncEcho = CycleCounter mod 256) and the amplifier node ``AmpStatus`` (state, actual current,
+latched faults, rejected-command count, SyncEcho, supply voltage). An invalid Sync is ignored:
+no advance, no answer. Injections, watchdogs, heartbeats and held frames are also evaluated after
+every batch of received frames (every :meth:`VirtualRig.pump`), in ``clock()`` time.
 
 Heartbeats. Both nodes send their heartbeat at the DBC's GenMsgCycleTime (first one at power-on
 with state BOOT). Encoder: PREOP until the first valid Sync, then OPERATIONAL. Amplifier: PREOP
 when DISABLED, OPERATIONAL when ENABLED, FAULT in FAULT. Uptime = clock() since power-on.
-The amplifier sends ``EmergencyAmplifier`` frames; the emulated encoder board has no error
-sources of its own, so it never sends ``EmergencyEncoder``.
 
 Time. Lockstep (default): no thread; :meth:`VirtualRig.pump` handles every pending frame with
 ``recv(timeout=0)``, sends the replies and due heartbeats, and returns; the plant advances one
@@ -53,17 +34,14 @@ period per valid Sync, so runs are deterministic. Real time: :meth:`start` runs 
 in a daemon thread against ``time.monotonic``; the plant advances in whole sub-steps to "now"
 before each frame is handled, so commands take effect when they arrive.
 
-Fault injection (:class:`sea_hil.scenario.FaultSpec`, from the scenario's schedule in plant time
-or from :meth:`inject`): see ``docs/scenarios.md``. Every start/end of an injection and every
-firmware event is reported through ``on_event(t, level, text)``.
+Fault injection (:class:`sea_hil.config.scenario.FaultSpec`, from the scenario's schedule in plant time
+or from :meth:`inject`): see ``docs/scenarios.md`` and :mod:`.faults`. Every start/end of an
+injection and every firmware event is reported through ``on_event(t, level, text)``.
 """
 
 from __future__ import annotations
 
-import collections
 import dataclasses
-import math
-import random
 import threading
 import time
 from collections.abc import Callable
@@ -71,76 +49,28 @@ from collections.abc import Callable
 import can
 
 from sea_hil.config.model import Config
-from sea_hil.config.scenario import (
-    AmplifierFaultCause,
-    EncoderChannel,
-    FaultKind,
-    FaultNode,
-    FaultSpec,
-    Scenario,
-)
+from sea_hil.config.scenario import FaultSpec, Scenario
 from sea_hil.protocol.codec import Codec, Endpoint
-from sea_hil.protocol.e2e import COUNTER_SIGNAL, CounterSource
+from sea_hil.protocol.e2e import COUNTER_SIGNAL
 from sea_hil.protocol.frames import (
-    Ack,
-    AckedMessage,
-    AckResult,
     AmpCommand,
     AmpFault,
     AmpState,
-    AmpStatus,
     Configure,
-    Emergency,
-    EncoderFeedback,
-    ErrorCode,
+    FaultReset,
     Heartbeat,
     Node,
     NodeState,
-    Received,
     Rejected,
     Sync,
-    dbc_name,
 )
+from sea_hil.rig.amplifier import ACKED_REQUESTS, Amplifier, ConfigureRanges, Event, Range, Reaction
+from sea_hil.rig.encoder_board import EncoderBoard
+from sea_hil.rig.faults import FaultInjector
+from sea_hil.rig.faulty_bus import FaultyBus
 from sea_hil.rig.plant import EncoderModel, Plant, PlantState, Truth
+from sea_hil.rig.timing import HeartbeatTimer
 from sea_hil.rig.world import World
-
-#: bits of one classic 8-byte standard-ID frame without stuff bits (incl. 3 bits interframe space)
-FRAME_BITS = 111
-
-ERROR_CODES = {
-    AmpFault.COMMAND_TIMEOUT: ErrorCode.COMMAND_TIMEOUT,
-    AmpFault.BAD_E2E: ErrorCode.BAD_E2E,
-    AmpFault.OVERCURRENT: ErrorCode.OVERCURRENT,
-    AmpFault.OVERVELOCITY: ErrorCode.OVERVELOCITY,
-    AmpFault.UNDERVOLTAGE: ErrorCode.UNDERVOLTAGE,
-    AmpFault.OVERTEMPERATURE: ErrorCode.OVERTEMPERATURE,
-    AmpFault.HOST_HEARTBEAT_LOST: ErrorCode.HOST_HEARTBEAT_LOST,
-    AmpFault.INTERNAL: ErrorCode.INTERNAL,
-}
-_INJECTED_CAUSE = {
-    AmplifierFaultCause.INTERNAL: AmpFault.INTERNAL,
-    AmplifierFaultCause.OVERCURRENT: AmpFault.OVERCURRENT,
-    AmplifierFaultCause.OVERTEMPERATURE: AmpFault.OVERTEMPERATURE,
-    AmplifierFaultCause.UNDERVOLTAGE: AmpFault.UNDERVOLTAGE,
-}
-_TOLERANCE = 1e-9  # s, timer comparisons in simulated time
-
-
-@dataclasses.dataclass
-class _Injection:
-    """A scheduled or injected fault and its run-time state."""
-
-    spec: FaultSpec
-    rng: random.Random
-    started: bool = False
-    ended: bool = False
-    sent: int = 0  # babble frames sent
-    babble_t0: float = 0.0
-    hold: tuple[int, int] | None = None  # stuck encoder sample
-
-    def applies_to(self, node: Node) -> bool:
-        n = self.spec.node
-        return n is FaultNode.ALL or (n is FaultNode.ENCODER) == (node is Node.ENCODER)
 
 
 class VirtualRig:
@@ -160,7 +90,6 @@ class VirtualRig:
         self.lockstep = lockstep
         self.codec = codec or Codec(axis=rig.bus.axis)
         self.plant = Plant(rig, rig.period)
-        self.encoders = EncoderModel(rig)
         self.on_truth = on_truth
         self.on_event = on_event
         self.dt = rig.period
@@ -170,34 +99,16 @@ class VirtualRig:
             clock = (lambda: self.t) if lockstep else time.monotonic
         self.clock = clock
         self.truth: Truth | None = None
-        # protocol
+        # the nodes and the bus as they send on it
+        self.encoder = EncoderBoard(rig)
+        self.amplifier = Amplifier(rig.amplifier, configure_ranges(self.codec))
+        self.injector = FaultInjector(scenario.faults, rig.bus.bitrate, on_event=self._event,
+                                      on_amplifier_fault=self._inject_amplifier_fault)
+        self.faulty_bus = FaultyBus(bus, self.codec, self.injector, clock, self._event)
         self._rx = Endpoint(self.codec)
-        self._tx = {Node.ENCODER: CounterSource(), Node.AMPLIFIER: CounterSource()}
-        self._last_counter: dict[tuple[Node, str], int] = {}
-        amp = rig.amplifier
-        self._hb_period = self.codec.heartbeat_period(Node.ENCODER)  # both nodes share the DBC period
-        # amplifier firmware state
-        self.amp_state = AmpState.DISABLED
-        self.faults = AmpFault.NONE
-        self.rejected_commands = 0
-        self.command_timeout = amp.command_timeout
-        self.current_limit = amp.current_limit
-        self.host_heartbeat_timeout = amp.host_heartbeat_timeout
-        self.setpoint = 0.0  # A, last valid command (ZOH)
-        self._last_command: float | None = None  # clock of the last valid AmpCommand
-        self._last_host_hb: float | None = None
+        # both nodes share the DBC's heartbeat period
+        self._heartbeat = HeartbeatTimer(self.codec.heartbeat_period(Node.ENCODER))
         self._synced = False
-        self._injected_causes: dict[AmpFault, _Injection] = {}
-        # heartbeats
-        self._t_boot: float | None = None
-        self._next_hb: float | None = None
-        self._encoder_operational = False
-        # fault injection
-        self._injections: list[_Injection] = [self._make_injection(f) for f in scenario.faults]
-        self._pending: collections.deque[_Injection] = collections.deque()
-        self._delayed: collections.deque[tuple[float, can.Message]] = collections.deque()
-        self._jump = {EncoderChannel.MOTOR: 0, EncoderChannel.LOAD: 0}
-        self._last_sample = (0, 0)
         # real time
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
@@ -238,36 +149,73 @@ class VirtualRig:
 
     def shutdown(self) -> None:
         """Amplifier off: power stage disabled, current 0."""
-        if self.amp_state is AmpState.ENABLED:
-            self._event("info", "amplifier: disabled (shutdown)")
-        if self.amp_state is not AmpState.FAULT:
-            self.amp_state = AmpState.DISABLED
-        self._cut_current()
+        self._apply(self.amplifier.shutdown())
 
     def inject(self, fault: FaultSpec) -> None:
         """Inject a fault from Python; it starts at ``max(fault.at, now)`` (plant time)."""
-        self._pending.append(self._make_injection(fault))
+        self.injector.inject(fault)
 
-    # ------------------------------------------------------------------ helpers
+    # ------------------------------------------------------------------ the nodes' state (read-only)
 
-    def _make_injection(self, spec: FaultSpec) -> _Injection:
-        return _Injection(spec=spec, rng=random.Random(spec.seed))
+    @property
+    def amp_state(self) -> AmpState:
+        """The amplifier's state."""
+        return self.amplifier.state
+
+    @property
+    def faults(self) -> AmpFault:
+        """The amplifier's latched fault bits."""
+        return self.amplifier.faults
+
+    @property
+    def rejected_commands(self) -> int:
+        """AmpCommands rejected so far (not wrapped)."""
+        return self.amplifier.rejected_commands
+
+    @property
+    def command_timeout(self) -> float:
+        """The amplifier's command watchdog, s (power-on default or configured)."""
+        return self.amplifier.command_timeout
+
+    @property
+    def current_limit(self) -> float:
+        """The amplifier's current limit, A (power-on default or configured)."""
+        return self.amplifier.current_limit
+
+    @property
+    def host_heartbeat_timeout(self) -> float:
+        """The amplifier's host-heartbeat watchdog, s (power-on default or configured)."""
+        return self.amplifier.host_heartbeat_timeout
+
+    @property
+    def setpoint(self) -> float:
+        """The amplifier's held current setpoint, A."""
+        return self.amplifier.setpoint
+
+    @property
+    def encoders(self) -> EncoderModel:
+        """The encoder board's sampling model."""
+        return self.encoder.model
+
+    # ------------------------------------------------------------------ plant and amplifier outputs
 
     def _event(self, level: str, text: str) -> None:
         if self.on_event is not None:
             self.on_event(self.t, level, text)
 
-    def _cut_current(self) -> None:
-        self.setpoint = 0.0
-        if self.state.current != 0.0:
+    def _apply(self, reaction: Reaction) -> None:
+        """Carry out what the amplifier decided: current off, then its events and frames in order."""
+        if reaction.current_off and self.state.current != 0.0:
             self.state = dataclasses.replace(self.state, current=0.0)
-
-    def _applied_command(self) -> float:
-        return self.setpoint if self.amp_state is AmpState.ENABLED else 0.0
+        for item in reaction.outputs:
+            if isinstance(item, Event):
+                self._event(item.level, item.text)
+            else:
+                self.faulty_bus.send(Node.AMPLIFIER, item)
 
     def _advance_period(self) -> None:
-        self.state = self.plant.step(self.state, self._applied_command(), self.world, self.t,
-                                     self.current_limit)
+        amp = self.amplifier
+        self.state = self.plant.step(self.state, amp.applied_current, self.world, self.t, amp.current_limit)
         self.t += self.dt
 
     def _advance_realtime(self, now: float) -> None:
@@ -277,8 +225,9 @@ class VirtualRig:
         if n <= 0:
             return
         n = min(n, round(1.0 / h))  # never integrate more than 1 s in one go (stalled thread)
-        self.state = self.plant.advance(self.state, self._applied_command(), self.world, self.t,
-                                        n * h, self.current_limit)
+        amp = self.amplifier
+        self.state = self.plant.advance(self.state, amp.applied_current, self.world, self.t, n * h,
+                                        amp.current_limit)
         self.t += n * h
         self._rt_plant_clock += n * h
         if now - self._rt_plant_clock > 1.0:
@@ -291,301 +240,71 @@ class VirtualRig:
             self._advance_realtime(now)
         result = self._rx.receive(msg)
         if isinstance(result, Rejected):
-            self._rejected(result, msg)
+            counter = self._request_counter(msg) if result.name in ACKED_REQUESTS else 0
+            self._apply(self.amplifier.reject(result, counter))
             return
-        name = result.name
-        if name == "Sync":
-            self._on_sync(result, now)
-        elif name == "AmpCommand":
-            self._on_command(result, now)
-        elif name == "HeartbeatHost":
-            self._last_host_hb = now
-        elif name == "Configure":
-            self._on_configure(result, now)
-        elif name == "FaultReset":
-            self._on_fault_reset(result, now)
-        # frames of other nodes are ignored
+        match result.payload:
+            case Sync() as sync:
+                self._on_sync(sync, now)
+            case AmpCommand() as cmd:
+                self._apply(self.amplifier.command(cmd, now))
+            case Heartbeat(node=Node.HOST):
+                self.amplifier.host_heartbeat(now)
+            case Configure() as c:
+                self._apply(self.amplifier.configure(c, result.counter))
+            case FaultReset():
+                self._apply(self.amplifier.fault_reset(result.counter, now, t=self.t,
+                                                       theta_dot=self.state.theta_dot))
+            # frames of other nodes are ignored
 
-    def _rejected(self, r: Rejected, msg: can.Message) -> None:
-        if r.name == "AmpCommand":
-            self.rejected_commands += 1
-        elif r.name in ("Configure", "FaultReset"):
-            acked = AckedMessage.CONFIGURE if r.name == "Configure" else AckedMessage.FAULT_RESET
-            try:
-                counter = int(self.codec.decode_signals(msg)[COUNTER_SIGNAL])
-            except (ValueError, KeyError):
-                counter = 0
-            self._event("warning", f"amplifier: {r.name} rejected ({r.reason.value}): {r.detail}")
-            self._send(Node.AMPLIFIER, Ack(acked, AckResult.BAD_E2E, counter))
+    def _request_counter(self, msg: can.Message) -> int:
+        """The alive counter of a rejected request as received (0 if unreadable)."""
+        try:
+            return int(self.codec.decode_signals(msg)[COUNTER_SIGNAL])
+        except (ValueError, KeyError):
+            return 0
 
-    def _on_sync(self, r: Received, now: float) -> None:
-        sync = r.payload
-        assert isinstance(sync, Sync)
+    def _on_sync(self, sync: Sync, now: float) -> None:
         if self.lockstep and self._synced:
             self._advance_period()
         self._synced = True
-        self._encoder_operational = True
+        self.encoder.on_sync()
         self._housekeeping(now)
         echo = self.codec.sync_echo(sync.cycle)
         s = self.state
-        counts = self._sample(s)
-        self._send(Node.ENCODER, EncoderFeedback(sync_echo=echo, motor_counts=counts[0],
-                                                 load_counts=counts[1]))
-        self._send(Node.AMPLIFIER, AmpStatus(state=self.amp_state, current=s.current, faults=self.faults,
-                                             rejected_commands=self.rejected_commands, sync_echo=echo,
-                                             bus_voltage=self.config.rig.amplifier.supply_voltage))
+        self.faulty_bus.send(Node.ENCODER, self.encoder.feedback(
+            s.theta, s.q, echo, offsets=self.injector.encoder_offsets(),
+            stuck=self.injector.stuck_encoders()))
+        self.faulty_bus.send(Node.AMPLIFIER, self.amplifier.status(s.current, echo))
         self.truth = self.plant.truth(s, self.world, self.t)
         if self.on_truth is not None:
             self.on_truth(self.truth)
 
-    def _sample(self, s: PlantState) -> tuple[int, int]:
-        motor, load = self.encoders.sample(s.theta, s.q)
-        motor += self._jump[EncoderChannel.MOTOR]
-        load += self._jump[EncoderChannel.LOAD]
-        for inj in self._injections:
-            if inj.started and not inj.ended and inj.spec.kind is FaultKind.ENCODER_STUCK:
-                if inj.hold is None:
-                    inj.hold = self._last_sample
-                if inj.spec.encoder is EncoderChannel.MOTOR:
-                    motor = inj.hold[0]
-                else:
-                    load = inj.hold[1]
-        self._last_sample = (motor, load)
-        return motor, load
-
-    def _on_command(self, r: Received, now: float) -> None:
-        cmd = r.payload
-        assert isinstance(cmd, AmpCommand)
-        self._last_command = now
-        if self.amp_state is AmpState.FAULT:
-            return
-        if not cmd.enable:
-            if self.amp_state is AmpState.ENABLED:
-                self._event("info", "amplifier: disabled by host")
-            self.amp_state = AmpState.DISABLED
-            self._cut_current()
-            return
-        if self.amp_state is AmpState.DISABLED:
-            self.amp_state = AmpState.ENABLED
-            self._event("info", "amplifier: enabled by host")
-        self.setpoint = cmd.current if math.isfinite(cmd.current) else 0.0
-
-    def _on_configure(self, r: Received, now: float) -> None:
-        c = r.payload
-        assert isinstance(c, Configure)
-        hw = self.config.rig.amplifier.current_limit
-        if self.amp_state is not AmpState.DISABLED:
-            result = AckResult.WRONG_STATE
-        elif not (0.0 < c.current_limit <= hw) or not self._in_dbc_range(
-                "CommandTimeout", c.command_timeout) or not self._in_dbc_range(
-                "HostHeartbeatTimeout", c.host_heartbeat_timeout):
-            result = AckResult.OUT_OF_RANGE
-        else:
-            result = AckResult.ACCEPTED
-            self.command_timeout = c.command_timeout
-            self.current_limit = c.current_limit
-            self.host_heartbeat_timeout = c.host_heartbeat_timeout
-        self._event("info" if result is AckResult.ACCEPTED else "warning",
-                    f"amplifier: Configure {c} -> {result.name}")
-        self._send(Node.AMPLIFIER, Ack(AckedMessage.CONFIGURE, result, r.counter))
-
-    def _in_dbc_range(self, signal: str, value: float) -> bool:
-        """``value`` (SI) within the DBC's [minimum, maximum] of Configure.``signal``."""
-        sig = self.codec.message("Configure").get_signal_by_name(signal)
-        return (sig.minimum is None or value >= sig.minimum - 1e-12) and (
-            sig.maximum is None or value <= sig.maximum + 1e-12)
-
-    def _cause_active(self, bit: AmpFault, now: float) -> bool:
-        if bit is AmpFault.COMMAND_TIMEOUT:
-            return self._last_command is None or now - self._last_command > self.command_timeout + _TOLERANCE
-        if bit is AmpFault.HOST_HEARTBEAT_LOST:
-            return (self._last_host_hb is None
-                    or now - self._last_host_hb > self.host_heartbeat_timeout + _TOLERANCE)
-        if bit is AmpFault.OVERVELOCITY:
-            return abs(self.state.theta_dot) > self.config.rig.amplifier.max_velocity
-        inj = self._injected_causes.get(bit)
-        if inj is not None:
-            return inj.spec.duration > 0.0 and inj.spec.active(self.t)
-        return False
-
-    def _on_fault_reset(self, r: Received, now: float) -> None:
-        remaining = AmpFault.NONE
-        for bit in ERROR_CODES:
-            if self.faults & bit:
-                if self._cause_active(bit, now):
-                    remaining |= bit
-                else:
-                    self._clear(bit)
-        if remaining:
-            result = AckResult.CAUSE_ACTIVE
-            self._event("warning", f"amplifier: FaultReset refused, cause active: {remaining!r}")
-        else:
-            result = AckResult.ACCEPTED
-            if self.amp_state is AmpState.FAULT:
-                self.amp_state = AmpState.DISABLED
-                self._event("info", "amplifier: faults reset, DISABLED")
-        self._send(Node.AMPLIFIER, Ack(AckedMessage.FAULT_RESET, result, r.counter))
-
-    # ------------------------------------------------------------------ faults
-
-    def _latch(self, bit: AmpFault, why: str) -> None:
-        if self.faults & bit:
-            return
-        self.faults |= bit
-        self.amp_state = AmpState.FAULT
-        self._cut_current()
-        self._event("error", f"amplifier: FAULT {bit.name} ({why}); current off")
-        self._send(Node.AMPLIFIER, Emergency(Node.AMPLIFIER, ERROR_CODES[bit], self.faults, True))
-
-    def _clear(self, bit: AmpFault) -> None:
-        self.faults &= ~bit
-        self._injected_causes.pop(bit, None)
-        self._event("info", f"amplifier: fault {bit.name} cleared")
-        self._send(Node.AMPLIFIER, Emergency(Node.AMPLIFIER, ERROR_CODES[bit], self.faults, False))
-
-    def _watchdogs(self, now: float) -> None:
-        last_cmd, last_hb = self._last_command, self._last_host_hb
-        if (self.amp_state is AmpState.ENABLED and last_cmd is not None
-                and now - last_cmd > self.command_timeout + _TOLERANCE):
-            self._latch(AmpFault.COMMAND_TIMEOUT, f"no valid AmpCommand for {now - last_cmd:.4f} s")
-        if last_hb is not None and now - last_hb > self.host_heartbeat_timeout + _TOLERANCE:
-            self._latch(AmpFault.HOST_HEARTBEAT_LOST,
-                        f"no valid HeartbeatHost for {now - self._last_host_hb:.4f} s")
-        if abs(self.state.theta_dot) > self.config.rig.amplifier.max_velocity:
-            self._latch(AmpFault.OVERVELOCITY, f"|theta_dot| = {abs(self.state.theta_dot):.1f} rad/s")
-        if abs(self.state.current) > self.current_limit + 1e-3:
-            self._latch(AmpFault.OVERCURRENT, f"|i| = {abs(self.state.current):.3f} A")
+    # ------------------------------------------------------------------ housekeeping
 
     def _housekeeping(self, now: float) -> None:
-        while self._pending:
-            inj = self._pending.popleft()
-            if inj.spec.at < self.t:
-                inj.spec = dataclasses.replace(inj.spec, at=self.t)
-            self._injections.append(inj)
-        self._schedule(now)
-        self._watchdogs(now)
+        """Injections, watchdogs, heartbeats and held frames at clock ``now`` (s)."""
+        self.injector.update(self.t, now, self.faulty_bus.transmit)
+        s = self.state
+        self._apply(self.amplifier.check(now, theta_dot=s.theta_dot, current=s.current))
         self._heartbeats(now)
-        self._flush_delayed(now)
+        self.faulty_bus.flush(now)
 
-    def _schedule(self, now: float) -> None:
-        for inj in self._injections:
-            spec = inj.spec
-            if not inj.started and self.t >= spec.at - _TOLERANCE:
-                inj.started = True
-                inj.babble_t0 = now
-                self._event("warning", f"inject: {_describe(spec)}")
-                self._start_injection(inj)
-            if inj.started and not inj.ended and self.t >= spec.end - _TOLERANCE:
-                inj.ended = True
-                self._event("info", f"inject end: {spec.kind.value} ({spec.node.value})")
-                if spec.kind is FaultKind.ENCODER_JUMP:
-                    self._jump[spec.encoder] -= spec.counts
-            if inj.started and not inj.ended and spec.kind is FaultKind.BABBLE:
-                self._babble(inj, now)
-
-    def _start_injection(self, inj: _Injection) -> None:
-        spec = inj.spec
-        if spec.kind is FaultKind.ENCODER_JUMP:
-            self._jump[spec.encoder] += spec.counts
-        elif spec.kind is FaultKind.AMPLIFIER_FAULT:
-            bit = _INJECTED_CAUSE[spec.fault]
-            self._injected_causes[bit] = inj
-            self._latch(bit, "injected")
-            if spec.duration == 0.0:
-                inj.ended = True
-
-    def _babble(self, inj: _Injection, now: float) -> None:
-        """Flood at the bus's frame rate until ``count`` frames are out."""
-        rate = self.config.rig.bus.bitrate / FRAME_BITS  # frames/s
-        due = min(inj.spec.count, 1 + int((now - inj.babble_t0) * rate))
-        data = bytes([0xFF] * 8)
-        while inj.sent < due:
-            self._transmit(can.Message(arbitration_id=inj.spec.frame_id, data=data, is_extended_id=False,
-                                       dlc=8, timestamp=now))
-            inj.sent += 1
-        if inj.sent >= inj.spec.count:
-            inj.ended = True
-            self._event("info", f"inject end: babble, {inj.sent} frames sent")
-
-    # ------------------------------------------------------------------ transmit
-
-    def _active(self, kind: FaultKind, node: Node) -> _Injection | None:
-        for inj in self._injections:
-            if inj.started and not inj.ended and inj.spec.kind is kind and inj.applies_to(node):
-                return inj
-        return None
-
-    def _send(self, node: Node, payload) -> None:
-        name = dbc_name(payload)
-        now = self.clock()
-        key = (node, name)
-        if self._active(FaultKind.FREEZE_COUNTER, node) is not None and key in self._last_counter:
-            counter = self._last_counter[key]
-        else:
-            counter = self._tx[node].next(name)
-            self._last_counter[key] = counter
-        msg = self.codec.encode(payload, counter, now)
-        if self._active(FaultKind.SILENT, node) is not None:
-            return
-        drop = self._active(FaultKind.DROP, node)
-        if drop is not None and drop.rng.random() < drop.spec.probability:
-            return
-        corrupt = self._active(FaultKind.CORRUPT_CRC, node)
-        if corrupt is not None and corrupt.rng.random() < corrupt.spec.probability:
-            msg.data[0] ^= 0xFF
-        delay = self._active(FaultKind.DELAY, node)
-        if delay is not None:
-            self._delayed.append((now + delay.spec.delay, msg))
-            return
-        free = self._bus_free_at(msg.arbitration_id)
-        if free is not None:  # a higher-priority babbler holds the bus: lose arbitration until it stops
-            self._delayed.append((free, msg))
-            return
-        self._transmit(msg)
-
-    def _bus_free_at(self, frame_id: int) -> float | None:
-        """When a babbling node with a lower (winning) ID stops flooding, or None if none does."""
-        rate = self.config.rig.bus.bitrate / FRAME_BITS
-        for inj in self._injections:
-            spec = inj.spec
-            if (spec.kind is FaultKind.BABBLE and inj.started and not inj.ended
-                    and spec.frame_id < frame_id):
-                return inj.babble_t0 + spec.count / rate
-        return None
-
-    def _flush_delayed(self, now: float) -> None:
-        while self._delayed and self._delayed[0][0] <= now + _TOLERANCE:
-            self._transmit(self._delayed.popleft()[1])
-
-    def _transmit(self, msg: can.Message) -> None:
-        try:
-            self.bus.send(msg)
-        except can.CanError as exc:
-            self._event("warning", f"bus send failed: {exc}")
+    def _inject_amplifier_fault(self, spec: FaultSpec) -> None:
+        self._apply(self.amplifier.inject(spec))
 
     def _heartbeats(self, now: float) -> None:
-        if self._next_hb is None:
-            self._t_boot = now
-            self._send_heartbeats(now, boot=True)
-            self._next_hb = now + self._hb_period
+        boot = self._heartbeat.boot is None
+        if not self._heartbeat.due(now):
             return
-        if now + _TOLERANCE >= self._next_hb:
-            self._send_heartbeats(now, boot=False)
-            self._next_hb += self._hb_period
-            if self._next_hb <= now:  # fell behind (stall): no catch-up burst
-                self._next_hb = now + self._hb_period
-
-    def _send_heartbeats(self, now: float, boot: bool) -> None:
-        v = self.codec.version
-        up = now - (now if self._t_boot is None else self._t_boot)
         if boot:
             enc = amp = NodeState.BOOT
         else:
-            enc = NodeState.OPERATIONAL if self._encoder_operational else NodeState.PREOP
-            amp = {AmpState.DISABLED: NodeState.PREOP, AmpState.ENABLED: NodeState.OPERATIONAL,
-                   AmpState.FAULT: NodeState.FAULT}[self.amp_state]
-        self._send(Node.ENCODER, Heartbeat(Node.ENCODER, enc, v[0], v[1], up))
-        self._send(Node.AMPLIFIER, Heartbeat(Node.AMPLIFIER, amp, v[0], v[1], up))
+            enc, amp = self.encoder.node_state, self.amplifier.node_state
+        major, minor = self.codec.version
+        up = self._heartbeat.uptime(now)
+        self.faulty_bus.send(Node.ENCODER, Heartbeat(Node.ENCODER, enc, major, minor, up))
+        self.faulty_bus.send(Node.AMPLIFIER, Heartbeat(Node.AMPLIFIER, amp, major, minor, up))
 
     # ------------------------------------------------------------------ real time
 
@@ -609,20 +328,13 @@ class VirtualRig:
             self._housekeeping(self.clock())
 
 
-def _describe(spec: FaultSpec) -> str:
-    """One line for the event log."""
-    k = spec.kind
-    until = f"until {spec.end:.3f} s" if math.isfinite(spec.end) else "until the end"
-    if k is FaultKind.DROP or k is FaultKind.CORRUPT_CRC:
-        return f"{k.value} {spec.node.value} frames, p = {spec.probability}, seed {spec.seed}, {until}"
-    if k is FaultKind.DELAY:
-        return f"delay {spec.node.value} frames by {spec.delay} s, {until}"
-    if k is FaultKind.ENCODER_JUMP:
-        return f"{spec.encoder.value} encoder jumps by {spec.counts} counts"
-    if k is FaultKind.ENCODER_STUCK:
-        return f"{spec.encoder.value} encoder stuck, {until}"
-    if k is FaultKind.AMPLIFIER_FAULT:
-        return f"amplifier fault {spec.fault.value}"
-    if k is FaultKind.BABBLE:
-        return f"{spec.node.value} babbles {spec.count} frames of ID 0x{spec.frame_id:03X}"
-    return f"{k.value} {spec.node.value}, {until}"
+def configure_ranges(codec: Codec) -> ConfigureRanges:
+    """What Configure may set: the DBC ranges of its timeout signals."""
+    message = codec.message(Configure.DBC_NAME)
+
+    def signal_range(name: str) -> Range:
+        sig = message.get_signal_by_name(name)
+        return Range(sig.minimum, sig.maximum)
+
+    return ConfigureRanges(command_timeout=signal_range("CommandTimeout"),
+                           host_heartbeat_timeout=signal_range("HostHeartbeatTimeout"))

@@ -1,0 +1,170 @@
+"""The rig's fault injector: which :class:`~sea_hil.config.scenario.FaultSpec` is in force when.
+
+The schedule is the scenario's ``faults`` plus every :meth:`FaultInjector.inject` (``at`` is plant
+time; an ``at`` already past starts at once); ``docs/scenarios.md`` describes each kind. An
+injection starts when the plant time reaches ``at`` and ends at ``at + duration`` (``duration``
+0: never; an ``amplifier_fault`` is one-shot, a ``babble`` also ends when its ``count`` frames
+are out). Every start and end is reported through ``on_event(level, text)``.
+
+Who applies the kinds: the amplifier latches ``amplifier_fault`` (``on_amplifier_fault``), the
+encoder board applies ``encoder_jump`` / ``encoder_stuck`` (:meth:`FaultInjector.encoder_offsets`,
+:meth:`FaultInjector.stuck_encoders`), :class:`~sea_hil.rig.faulty_bus.FaultyBus` the
+transmit-side kinds (:meth:`FaultInjector.active`, :meth:`FaultInjector.bus_free_at`); the
+injector itself generates the babble: ``count`` frames (payload 0xFF...) at the bus's frame rate.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import math
+import random
+from collections.abc import Callable, Iterable
+
+import can
+
+from sea_hil.config.scenario import EncoderChannel, FaultKind, FaultNode, FaultSpec
+from sea_hil.protocol.frames import Node
+from sea_hil.rig.timing import TOLERANCE
+
+#: bits of one classic 8-byte standard-ID frame without stuff bits (incl. 3 bits interframe space)
+FRAME_BITS = 111
+
+
+@dataclasses.dataclass
+class Injection:
+    """A scheduled or injected fault and its run-time state."""
+
+    spec: FaultSpec
+    rng: random.Random  # the per-frame draws (drop, corrupt_crc), seeded by the spec
+    started: bool = False
+    ended: bool = False
+    sent: int = 0  # babble frames sent
+    babble_t0: float = 0.0  # clock at the start, s
+
+    @classmethod
+    def of(cls, spec: FaultSpec) -> Injection:
+        return cls(spec=spec, rng=random.Random(spec.seed))
+
+    @property
+    def active(self) -> bool:
+        """Started and not yet ended."""
+        return self.started and not self.ended
+
+    def applies_to(self, node: Node) -> bool:
+        """Whether the injection acts on rig node ``node``."""
+        n = self.spec.node
+        return n is FaultNode.ALL or (n is FaultNode.ENCODER) == (node is Node.ENCODER)
+
+    def hits(self) -> bool:
+        """One seeded draw: whether this frame is affected (with the spec's probability)."""
+        return self.rng.random() < self.spec.probability
+
+
+class FaultInjector:
+    """The schedule of fault injections and what is in force now.
+
+    ``bitrate`` (bit/s) sets the babble's frame rate; ``on_event(level, text)`` reports every
+    start and end; ``on_amplifier_fault(spec)`` is called when an ``amplifier_fault`` starts.
+    """
+
+    def __init__(self, faults: Iterable[FaultSpec], bitrate: float, *,
+                 on_event: Callable[[str, str], None],
+                 on_amplifier_fault: Callable[[FaultSpec], None]) -> None:
+        self.frame_rate = bitrate / FRAME_BITS  # frames/s of a flooded bus
+        self.injections = [Injection.of(f) for f in faults]
+        self.on_event = on_event
+        self.on_amplifier_fault = on_amplifier_fault
+        self._pending: collections.deque[Injection] = collections.deque()
+
+    def inject(self, spec: FaultSpec) -> None:
+        """Add an injection (thread-safe); it starts at ``max(spec.at, t)`` of the next update."""
+        self._pending.append(Injection.of(spec))
+
+    def update(self, t: float, now: float, transmit: Callable[[can.Message], None]) -> None:
+        """Start and end the injections due at plant time ``t`` (s); babble at clock ``now`` (s).
+
+        ``transmit`` puts a babble frame on the bus.
+        """
+        while self._pending:
+            inj = self._pending.popleft()
+            if inj.spec.at < t:
+                inj.spec = dataclasses.replace(inj.spec, at=t)
+            self.injections.append(inj)
+        for inj in self.injections:
+            spec = inj.spec
+            if not inj.started and t >= spec.at - TOLERANCE:
+                inj.started = True
+                inj.babble_t0 = now
+                self.on_event("warning", f"inject: {describe(spec)}")
+                if spec.kind is FaultKind.AMPLIFIER_FAULT:
+                    self.on_amplifier_fault(spec)
+                    if spec.duration == 0.0:  # one-shot: latched once, like a real trip
+                        inj.ended = True
+            if inj.active and t >= spec.end - TOLERANCE:
+                inj.ended = True
+                self.on_event("info", f"inject end: {spec.kind.value} ({spec.node.value})")
+            if inj.active and spec.kind is FaultKind.BABBLE:
+                self._babble(inj, now, transmit)
+
+    def _babble(self, inj: Injection, now: float, transmit: Callable[[can.Message], None]) -> None:
+        """Flood at the bus's frame rate until ``count`` frames are out."""
+        due = min(inj.spec.count, 1 + int((now - inj.babble_t0) * self.frame_rate))
+        data = bytes([0xFF] * 8)
+        while inj.sent < due:
+            transmit(can.Message(arbitration_id=inj.spec.frame_id, data=data, is_extended_id=False,
+                                 dlc=8, timestamp=now))
+            inj.sent += 1
+        if inj.sent >= inj.spec.count:
+            inj.ended = True
+            self.on_event("info", f"inject end: babble, {inj.sent} frames sent")
+
+    # ------------------------------------------------------------------ what is in force
+
+    def active(self, kind: FaultKind, node: Node) -> Injection | None:
+        """The first active injection of ``kind`` acting on ``node``, or None."""
+        for inj in self.injections:
+            if inj.active and inj.spec.kind is kind and inj.applies_to(node):
+                return inj
+        return None
+
+    def encoder_offsets(self) -> dict[EncoderChannel, int]:
+        """Counts added to each encoder by the active ``encoder_jump`` injections."""
+        offsets = dict.fromkeys(EncoderChannel, 0)
+        for inj in self.injections:
+            if inj.active and inj.spec.kind is FaultKind.ENCODER_JUMP:
+                offsets[inj.spec.encoder] += inj.spec.counts
+        return offsets
+
+    def stuck_encoders(self) -> set[EncoderChannel]:
+        """The encoders an active ``encoder_stuck`` injection holds."""
+        return {inj.spec.encoder for inj in self.injections
+                if inj.active and inj.spec.kind is FaultKind.ENCODER_STUCK}
+
+    def bus_free_at(self, frame_id: int) -> float | None:
+        """When a babbling node with a lower (winning) ID than ``frame_id`` stops flooding (clock,
+        s), or None if none floods."""
+        for inj in self.injections:
+            spec = inj.spec
+            if spec.kind is FaultKind.BABBLE and inj.active and spec.frame_id < frame_id:
+                return inj.babble_t0 + spec.count / self.frame_rate
+        return None
+
+
+def describe(spec: FaultSpec) -> str:
+    """One line for the event log."""
+    k = spec.kind
+    until = f"until {spec.end:.3f} s" if math.isfinite(spec.end) else "until the end"
+    if k is FaultKind.DROP or k is FaultKind.CORRUPT_CRC:
+        return f"{k.value} {spec.node.value} frames, p = {spec.probability}, seed {spec.seed}, {until}"
+    if k is FaultKind.DELAY:
+        return f"delay {spec.node.value} frames by {spec.delay} s, {until}"
+    if k is FaultKind.ENCODER_JUMP:
+        return f"{spec.encoder.value} encoder jumps by {spec.counts} counts"
+    if k is FaultKind.ENCODER_STUCK:
+        return f"{spec.encoder.value} encoder stuck, {until}"
+    if k is FaultKind.AMPLIFIER_FAULT:
+        return f"amplifier fault {spec.fault.value}"
+    if k is FaultKind.BABBLE:
+        return f"{spec.node.value} babbles {spec.count} frames of ID 0x{spec.frame_id:03X}"
+    return f"{k.value} {spec.node.value}, {until}"
