@@ -8,8 +8,11 @@ thread (and from an in-process virtual rig).  :class:`ProcessMcapLogger` has
 
 * the caller only appends a tuple to a bounded deque (a raw frame becomes a small
   :class:`~sea_hil.log.writer.FrameData`);
-* a shipper thread sends the queued items to the child's stdin in batches (one pickle per
-  batch, so a record logged on several topics is pickled once), every ``ship_interval``;
+* the queued items go to the child's stdin in batches (one pickle per batch, so a record
+  logged on several topics is pickled once): in real time a shipper thread sends them every
+  ``ship_interval``, so the caller never waits; with ``backpressure`` (lockstep) the caller
+  itself sends each full batch and waits when the child is behind (no thread to hand the
+  interpreter lock back and forth, which costs a lockstep run more than the pickling);
 * the child writes them in order with the same writer code as the thread variant and answers
   on its stdout.
 
@@ -32,7 +35,6 @@ import struct
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 from typing import IO, Any
 
@@ -45,7 +47,7 @@ from sea_hil.log.writer import EVENT, FRAME, RECORD, FrameData, LogSettings, Rec
 _STOP = -1  # item kind: (STOP, drops by topic) ends the child
 _NICENESS = 10  # lower scheduling priority of the writer process
 _HEADER = struct.Struct("<I")  # length prefix of every pickled message on the pipes
-BATCH = 512  # items per batch at most
+BATCH = 4096  # items per batch at most
 
 
 def _send(stream: IO[bytes], obj: Any) -> None:
@@ -142,12 +144,13 @@ class ProcessMcapLogger:
     # -- hot path: append a tuple, nothing else
 
     def _put(self, item: tuple[Any, ...], topic: str) -> bool:
+        if self.backpressure:  # lockstep: no deadline to miss, the caller ships (and may wait)
+            queue = self._queue
+            queue.append(item)
+            if len(queue) >= BATCH and self._ship_error is None:
+                self._ship_queued()
+            return True
         if len(self._queue) >= self.queue_size:
-            if self.backpressure and self._shipper is not None:
-                while len(self._queue) >= self.queue_size and self._shipper.is_alive():
-                    time.sleep(1e-4)  # lockstep: no deadline to miss, so wait for the shipper
-                self._queue.append(item)
-                return True
             with self._drop_lock:
                 self.dropped += 1
                 self._drops[topic] = self._drops.get(topic, 0) + 1
@@ -185,8 +188,9 @@ class ProcessMcapLogger:
             start_new_session=True)  # its own session: the terminal's Ctrl-C is the host's to handle
         assert self._process.stdin is not None
         _send(self._process.stdin, self.settings)
-        self._shipper = threading.Thread(target=self._ship, name="mcap-shipper", daemon=True)
-        self._shipper.start()
+        if not self.backpressure:  # real time: the caller never waits, a thread ships
+            self._shipper = threading.Thread(target=self._ship, name="mcap-shipper", daemon=True)
+            self._shipper.start()
         if wait:
             self.wait_ready(timeout)
 
@@ -216,26 +220,32 @@ class ProcessMcapLogger:
         self._ready = True
         self.live_url = answer[1]
 
-    def _ship(self) -> None:
-        """Shipper thread: send the queued items to the child in batches."""
+    def _ship_queued(self) -> None:
+        """Send the queued items to the child in batches (a failure is reported at close)."""
         assert self._process is not None and self._process.stdin is not None
         queue, stream = self._queue, self._process.stdin
         try:
-            while True:
-                stopping = self._ship_stop.is_set()
-                while queue:
-                    n = min(len(queue), BATCH)
-                    _send(stream, [queue.popleft() for _ in range(n)])
-                if stopping:
-                    return
-                self._ship_stop.wait(self.ship_interval)
+            while queue:
+                n = min(len(queue), BATCH)
+                _send(stream, [queue.popleft() for _ in range(n)])
         except BaseException as exc:  # the child went away: stop shipping, report at close
             self._ship_error = exc
+            queue.clear()
+
+    def _ship(self) -> None:
+        """Shipper thread (real time): every ``ship_interval``, send what is queued."""
+        while self._ship_error is None:
+            stopping = self._ship_stop.is_set()
+            self._ship_queued()
+            if stopping:
+                return
+            self._ship_stop.wait(self.ship_interval)
 
     def _stop_shipper(self) -> None:
         self._ship_stop.set()
         if self._shipper is not None:
             self._shipper.join()
+        self._ship_queued()  # what is left
 
     def _kill(self) -> None:
         if self._process is not None and self._process.poll() is None:

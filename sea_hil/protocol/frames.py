@@ -97,6 +97,7 @@ _FAULT_SIGNALS = {
     AmpFault.HOST_HEARTBEAT_LOST: "FaultHostHeartbeatLost",
     AmpFault.INTERNAL: "FaultInternal",
 }
+_FAULT_BITS = tuple((int(bit), name) for bit, name in _FAULT_SIGNALS.items())
 
 
 # ------------------------------------------------------------------------ frame types
@@ -191,18 +192,19 @@ class AmpStatus:
             "RejectedCommands": self.rejected_commands & 0xFF,
             "SyncEcho": self.sync_echo & 0xFF, "BusVoltage": self.bus_voltage,
         }
-        for bit, name in _FAULT_SIGNALS.items():
-            s[name] = int(bool(self.faults & bit))
+        bits = int(self.faults)  # plain int operations: IntFlag arithmetic is slow on the hot path
+        for bit, name in _FAULT_BITS:
+            s[name] = 1 if bits & bit else 0
         return s
 
     @classmethod
     def from_signals(cls, s: dict[str, Any]) -> AmpStatus:
-        faults = AmpFault.NONE
-        for bit, name in _FAULT_SIGNALS.items():
+        bits = 0
+        for bit, name in _FAULT_BITS:
             if s[name]:
-                faults |= bit
+                bits |= bit
         return cls(state=AmpState(int(s["State"])), current=float(s["MeasuredCurrent"]),
-                   faults=faults, rejected_commands=int(s["RejectedCommands"]),
+                   faults=AmpFault(bits), rejected_commands=int(s["RejectedCommands"]),
                    sync_echo=int(s["SyncEcho"]), bus_voltage=float(s["BusVoltage"]))
 
 

@@ -21,6 +21,19 @@ from cantools.database.can import Message
 from sea_hil.errors import ProtocolError
 
 
+def _to_raw(conversion: Any) -> Any:
+    """cantools' scaled -> raw conversion of a signal, as a function (its own, or the same formula
+    without the method-call layers for the two kinds the protocol uses)."""
+    inner = getattr(conversion, "_conversion", conversion)  # a value table wraps the numeric one
+    kind = type(inner).__name__
+    if kind == "IdentityConversion" and not inner.is_float:
+        return round
+    if kind == "LinearConversion" and not inner.is_float:
+        scale, offset = inner.scale, inner.offset
+        return lambda value: round((value - offset) / scale)
+    return conversion.numeric_scaled_to_raw
+
+
 class MessagePacker:
     """Encode/decode one DBC message's signals to/from its bytes."""
 
@@ -43,7 +56,7 @@ class MessagePacker:
             lo = -(1 << (sig.length - 1)) if sig.is_signed else 0
             hi = (1 << (sig.length - 1)) - 1 if sig.is_signed else mask
             conv = sig.conversion
-            self._encoders.append((sig.name, conv.numeric_scaled_to_raw, sig.start, mask, lo, hi))
+            self._encoders.append((sig.name, _to_raw(conv), sig.start, mask, lo, hi))
             scale, offset = conv.scale, conv.offset
             identity = scale == 1 and offset == 0
             sign = 1 << (sig.length - 1) if sig.is_signed else 0

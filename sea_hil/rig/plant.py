@@ -160,28 +160,39 @@ class Plant:
 
     # -- integration
 
-    def _substep(self, x: list[float], u: float, external: ExternalTorque, t: float,
-                 phi: list[list[float]], gam: list[list[float]]) -> list[float]:
-        tau_nm, tau_nl = self.friction(x[1], x[3])
-        tau_nl += external.torque(t, x[2], x[3])
-        out = []
-        for r in range(5):
-            pr, gr = phi[r], gam[r]
-            out.append(pr[0] * x[0] + pr[1] * x[1] + pr[2] * x[2] + pr[3] * x[3] + pr[4] * x[4]
-                       + gr[0] * u + gr[1] * tau_nm + gr[2] * tau_nl)
-        if self.lag <= 0.0:
-            out[4] = u
-        return out
+    def _substeps(self, x: list[float], u: float, external: ExternalTorque, t: float, n: int, h: float,
+                  phi: list[list[float]], gam: list[list[float]]) -> list[float]:
+        """``n`` sub-steps of ``h`` s from time ``t``: x <- Phi x + Gamma [u, tau_nl_motor, tau_nl_load].
+
+        The nonlinear torques (Coulomb friction, the external torque) are evaluated at the start of
+        each sub-step and held over it.  Written out element by element (the hot loop of a
+        lockstep run; the same sums, in the same order, as the matrix product).
+        """
+        (p00, p01, p02, p03, p04), (p10, p11, p12, p13, p14), (p20, p21, p22, p23, p24), \
+            (p30, p31, p32, p33, p34), (p40, p41, p42, p43, p44) = phi
+        (g00, g01, g02), (g10, g11, g12), (g20, g21, g22), (g30, g31, g32), (g40, g41, g42) = gam
+        u0, u1, u2, u3, u4 = g00 * u, g10 * u, g20 * u, g30 * u, g40 * u  # the command's share
+        vc, fm, fl = self.coulomb_velocity, self.motor_coulomb, self.load_coulomb
+        tanh, torque, held_current = math.tanh, external.torque, self.lag <= 0.0
+        x0, x1, x2, x3, x4 = x
+        for j in range(n):
+            tm = -fm * tanh(x1 / vc)
+            tl = -fl * tanh(x3 / vc) + torque(t + j * h, x2, x3)
+            x0, x1, x2, x3, x4 = (
+                p00 * x0 + p01 * x1 + p02 * x2 + p03 * x3 + p04 * x4 + u0 + g01 * tm + g02 * tl,
+                p10 * x0 + p11 * x1 + p12 * x2 + p13 * x3 + p14 * x4 + u1 + g11 * tm + g12 * tl,
+                p20 * x0 + p21 * x1 + p22 * x2 + p23 * x3 + p24 * x4 + u2 + g21 * tm + g22 * tl,
+                p30 * x0 + p31 * x1 + p32 * x2 + p33 * x3 + p34 * x4 + u3 + g31 * tm + g32 * tl,
+                u if held_current else p40 * x0 + p41 * x1 + p42 * x2 + p43 * x3 + p44 * x4 + u4
+                + g41 * tm + g42 * tl)
+        return [x0, x1, x2, x3, x4]
 
     def step(self, state: PlantState, current_command: float, external: ExternalTorque = NO_EXTERNAL,
              t: float = 0.0, current_limit: float | None = None) -> PlantState:
         """Advance exactly one control period ``dt`` from time ``t`` (s) with the command held (A)."""
         u = self.saturate(current_command, current_limit)
         x = [state.theta, state.theta_dot, state.q, state.q_dot, state.current]
-        h, phi, gam = self.h, self._phi, self._gam
-        for j in range(self.substeps):
-            x = self._substep(x, u, external, t + j * h, phi, gam)
-        return PlantState(*x)
+        return PlantState(*self._substeps(x, u, external, t, self.substeps, self.h, self._phi, self._gam))
 
     def advance(self, state: PlantState, current_command: float, external: ExternalTorque,
                 t: float, duration: float, current_limit: float | None = None) -> PlantState:
@@ -193,8 +204,7 @@ class Plant:
         h = self.h
         n = int(duration / h)
         rest = duration - n * h
-        for j in range(n):
-            x = self._substep(x, u, external, t + j * h, self._phi, self._gam)
+        x = self._substeps(x, u, external, t, n, h, self._phi, self._gam)
         if rest > 1e-12 * h:
             key = round(rest, 9)
             mats = self._partial.get(key)
@@ -202,7 +212,7 @@ class Plant:
                 if len(self._partial) > 64:
                     self._partial.clear()
                 mats = self._partial[key] = self._discretise(rest)
-            x = self._substep(x, u, external, t + n * h, *mats)
+            x = self._substeps(x, u, external, t + n * h, 1, rest, *mats)
         return PlantState(*x)
 
     # -- observables
