@@ -83,6 +83,7 @@ class Results:
     floor: list[dict[str, Any]] = field(default_factory=list)
     cyclictest: list[dict[str, Any]] = field(default_factory=list)
     lockstep: dict[str, Any] = field(default_factory=dict)
+    lockstep_process: dict[str, Any] = field(default_factory=dict)
     profile: dict[str, Any] = field(default_factory=dict)
     bus: dict[str, Any] = field(default_factory=dict)
 
@@ -228,6 +229,27 @@ def lockstep_throughput(duration: float, out: Path) -> dict[str, Any]:
             "note": "wall time includes bring-up, post-stop observation and log close (drain + finish)"}
 
 
+def lockstep_process(duration: float, out: Path, repeats: int = 3) -> dict[str, Any]:
+    """Whole ``sea-hil run --lockstep`` processes (start-up, run, log close): best of ``repeats``."""
+    results: dict[str, Any] = {"scenario": "free-release", "sim_s": duration, "repeats": repeats}
+    full = ["--log", str(out / "lockstep_process.mcap")]
+    for label, extra in (("full_log", full), ("no_log", ["--no-log"])):
+        walls = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            proc = subprocess.run([sys.executable, "-m", "sea_hil", "run", "--lockstep", "--scenario",
+                                   "free-release", "--duration", str(duration), "--quiet", *extra],
+                                  capture_output=True, text=True, timeout=600)
+            walls.append(time.perf_counter() - t0)
+            if proc.returncode != 0:
+                results[label] = {"error": proc.stderr[-500:]}
+                break
+        else:
+            best = min(walls)
+            results[label] = {"wall_s": best, "x_realtime": duration / best, "walls": walls}
+    return results
+
+
 def lockstep_profile(duration: float, out: Path) -> dict[str, Any]:
     holder: dict[str, RunResult] = {}
 
@@ -298,6 +320,16 @@ def markdown(res: Results) -> str:
               f"{ls['cycles']} cycles ({ls['sim_s']:g} s simulated) in {ls['wall_s']:.2f} s wall: "
               f"**{ls['cycles_per_s']:.0f} cycles/s = {ls['x_realtime']:.2f}x real time** "
               f"(stop {ls['stop_reason']}, dropped log records {ls['dropped_log_records']}; {ls['note']})."]
+    lp = res.lockstep_process
+    if lp:
+        lines += ["", f"## Lockstep, whole process ({lp['sim_s']:g} s simulated, `{lp['scenario']}`, "
+                      f"best of {lp['repeats']})", "", "| log | wall s | x real time |", "|---|---|---|"]
+        for label in ("full_log", "no_log"):
+            r = lp.get(label, {})
+            if "error" in r:
+                lines.append(f"| {label} | failed: {r['error']} | |")
+            elif r:
+                lines.append(f"| {label.replace('_', ' ')} | {r['wall_s']:.2f} | {r['x_realtime']:.1f} |")
     lines += _profile_md(res.profile) + _bus_md(res.bus)
     return "\n".join(lines) + "\n"
 
@@ -368,6 +400,8 @@ def main(argv: list[str] | None = None) -> int:
         res.floor.append(_step(f"Python floor {rate:g} Hz", lambda r=rate: python_floor(r, rt_s)))
         res.cyclictest.append(_step(f"cyclictest {rate:g} Hz", lambda r=rate: cyclictest(r, rt_s)))
     res.lockstep = _step("lockstep throughput", lambda: lockstep_throughput(ls_s, out))
+    res.lockstep_process = _step("lockstep, whole process",
+                                 lambda: lockstep_process(10.0 if args.quick else 60.0, out))
     res.profile = _step("lockstep profile", lambda: lockstep_profile(min(ls_s, 10.0), out))
     res.bus = bus_load(RATES, float(rate_config(200.0).rig.bus.bitrate))
     res.machine["loadavg_end"] = list(os.getloadavg())

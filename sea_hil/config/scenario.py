@@ -249,17 +249,27 @@ def smoothstep(x: float) -> float:
 _POLY = (0.0, 0.0, 0.0, 0.0, 0.0, 126.0, -420.0, 540.0, -315.0, 70.0)
 
 
-def step_polynomial(x: float) -> tuple[float, float, float, float, float]:
-    """s and d^n s / dx^n (n = 1..4) of the C^4 step polynomial at x in [0, 1]."""
-    out = []
-    coeffs = list(_POLY)
+def _derivative_tables() -> tuple[tuple[float, ...], ...]:
+    """Coefficients of s and of d^n s / dx^n (n = 1..4), highest power first (for Horner)."""
+    tables, coeffs = [], list(_POLY)
     for _ in range(5):
+        tables.append(tuple(reversed(coeffs)))
+        coeffs = [i * coeffs[i] for i in range(1, len(coeffs))]
+    return tuple(tables)
+
+
+_POLY_DERIVATIVES = _derivative_tables()
+
+
+def step_polynomial(x: float, derivatives: int = 4) -> tuple[float, ...]:
+    """s and its first ``derivatives`` derivatives d^n s / dx^n of the C^4 step polynomial at x in [0, 1]."""
+    out = []
+    for table in _POLY_DERIVATIVES[:derivatives + 1]:
         v = 0.0
-        for c in reversed(coeffs):
+        for c in table:
             v = v * x + c
         out.append(v)
-        coeffs = [i * coeffs[i] for i in range(1, len(coeffs))]
-    return tuple(out)  # type: ignore[return-value]
+    return tuple(out)
 
 
 class Scenario:

@@ -83,7 +83,7 @@ class World:
                 x = (t - start) / reach
                 if x >= 1.0:
                     return w, p1, 0.0
-                s, ds = step_polynomial(x)[:2]
+                s, ds = step_polynomial(x, 1)
                 return w, p0 + (p1 - p0) * s, (p1 - p0) * ds / reach
         return None
 
