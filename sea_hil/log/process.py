@@ -48,6 +48,15 @@ _STOP = -1  # item kind: (STOP, drops by topic) ends the child
 _NICENESS = 10  # lower scheduling priority of the writer process
 _HEADER = struct.Struct("<I")  # length prefix of every pickled message on the pipes
 BATCH = 4096  # items per batch at most
+PIPE_SIZE = 1 << 20  # bytes of the pipe to the writer process (where the system allows)
+
+
+def _widen_pipe(stream: IO[bytes]) -> None:
+    """A deeper pipe to the child (Linux; 1 MiB, or what the system allows): bursts need not wait."""
+    with contextlib.suppress(AttributeError, OSError):
+        import fcntl
+
+        fcntl.fcntl(stream.fileno(), fcntl.F_SETPIPE_SZ, PIPE_SIZE)
 
 
 def _send(stream: IO[bytes], obj: Any) -> None:
@@ -187,6 +196,7 @@ class ProcessMcapLogger:
             [sys.executable, "-m", "sea_hil.log.process"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
             start_new_session=True)  # its own session: the terminal's Ctrl-C is the host's to handle
         assert self._process.stdin is not None
+        _widen_pipe(self._process.stdin)
         _send(self._process.stdin, self.settings)
         if not self.backpressure:  # real time: the caller never waits, a thread ships
             self._shipper = threading.Thread(target=self._ship, name="mcap-shipper", daemon=True)
