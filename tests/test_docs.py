@@ -34,7 +34,7 @@ def test_architecture_names_every_module_and_only_modules_that_exist():
     import re
 
     for name in set(re.findall(r"\b([a-z_]+)\.py\b", text)):
-        assert list(package.rglob(f"{name}.py")), f"docs/architecture.md names {name}.py, which does not exist"
+        assert list(package.rglob(f"{name}.py")), f"docs/architecture.md names {name}.py: no such module"
 
 
 def test_layers_drawn_in_the_architecture_are_the_enforced_contract():
