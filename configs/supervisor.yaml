@@ -15,4 +15,5 @@ model_check_window: 0.05       # s: motor-side momentum check B dtheta_dot = int
 model_check_tolerance: 0.002   # Nm s: ... may be off by this, plus encoder quantisation, friction and ...
 model_check_relative: 0.1      # ... 10 % of the net torque impulse (Kt, B); beyond that an encoder is wrong
 bringup_timeout: 2.0           # s to wait for each bring-up step
+user_stop_category: 0          # an operator stop (Ctrl-C, SIGTERM): 0 = torque off at once, 1 = controlled
 post_stop_observation: 0.25    # s of Sync with torque off after the stop: the log shows its effect

@@ -27,6 +27,7 @@ from sea_hil.host.bus import open_bus
 from sea_hil.host.clock import LockstepClock, RealTimeClock, RealtimeSettings
 from sea_hil.host.driver import Driver
 from sea_hil.host.lockstep import InProcessChannel, LockstepBus
+from sea_hil.host.signals import StopRequest
 from sea_hil.host.stats import RunSummary
 from sea_hil.log.live import LiveSettings
 from sea_hil.log.process import ProcessMcapLogger
@@ -43,7 +44,7 @@ class RunOptions:
     bus: tuple[str, str] | None = None  # (interface, channel) of an external rig; None = in-process rig
     log_path: Path | None = None  # .mcap; None = no log
     realtime: RealtimeSettings = field(default_factory=RealtimeSettings)
-    stop: threading.Event | None = None
+    stop: StopRequest | None = None  # operator stop requests (e.g. from stop_on_signals)
     status: Callable[[Driver], None] | None = None  # called from a status thread at ~4 Hz
     #: lockstep only: the log's time line starts here (s since the Unix epoch). None = the
     #: wall-clock start of the run; a fixed value makes the log file reproducible byte for byte.
@@ -63,6 +64,14 @@ class RunResult:
     expected_stop: bool  # the scenario injects faults on purpose
     bringup_error: str = ""
     dropped_log_records: int = 0
+    lockstep: bool = True
+    wall_s: float = 0.0  # wall-clock time of the whole session (bring-up to log closed)
+    period: float = 0.0  # s, control period (simulated time = cycles * period)
+
+    @property
+    def simulated_s(self) -> float:
+        """Run time in the run's clock: cycles x period (s)."""
+        return self.summary.cycles * self.period
 
     @property
     def ok(self) -> bool:
@@ -106,6 +115,7 @@ def run_session(config: Config, scenario: Scenario, options: RunOptions) -> RunR
     """Bring up, run and shut down one session; never leaves the amplifier enabled."""
     from sea_hil.rig.virtual_rig import VirtualRig
 
+    wall_start = time.monotonic()
     duration = options.duration if options.duration is not None else scenario.duration
     in_process = options.bus is None
     lockstep = options.lockstep and in_process
@@ -183,7 +193,7 @@ def run_session(config: Config, scenario: Scenario, options: RunOptions) -> RunR
                 if logger is not None:
                     logger.event(clock.wall_ns(), "ERROR", f"bring-up failed: {exc}")
             else:
-                result_summary = _run_in_thread(driver, duration, options.stop)
+                result_summary = _run_in_thread(driver, duration, options.stop or StopRequest())
         finally:
             driver.shutdown()
             driver.drain_pending()
@@ -207,7 +217,8 @@ def run_session(config: Config, scenario: Scenario, options: RunOptions) -> RunR
                     rig_bus.shutdown()
     return RunResult(summary=result_summary, log_path=log_path,
                      expected_stop=_stopped_by_an_injected_fault(result_summary, scenario),
-                     bringup_error=bringup_error, dropped_log_records=dropped)
+                     bringup_error=bringup_error, dropped_log_records=dropped, lockstep=lockstep,
+                     wall_s=time.monotonic() - wall_start, period=config.rig.period)
 
 
 def _stopped_by_an_injected_fault(summary: RunSummary, scenario: Scenario) -> bool:
@@ -219,32 +230,44 @@ def _stopped_by_an_injected_fault(summary: RunSummary, scenario: Scenario) -> bo
     return bool(stops) and stops[0] >= first - 1e-9
 
 
-def _run_in_thread(driver: Driver, duration: float, stop: threading.Event | None) -> RunSummary:
-    """Run the loop on a dedicated control thread; Ctrl-C in the caller requests a stop."""
-    stop = stop or threading.Event()
+#: s the control thread gets to stop after a hurried stop request, before the shutdown goes on
+HURRY_GRACE = 0.5
+
+
+def _run_in_thread(driver: Driver, duration: float, request: StopRequest) -> RunSummary:
+    """Run the loop on a dedicated control thread until it ends or the operator stops it.
+
+    A KeyboardInterrupt in this thread (no signal handler installed by the caller) counts as a
+    stop request, as SIGINT does under :func:`sea_hil.host.signals.stop_on_signals`.  A hurried
+    request (the second one) disables the amplifier from this thread at once; the control thread
+    then has :data:`HURRY_GRACE` s to end before the shutdown goes on without it.
+    """
     box: dict[str, object] = {}
 
     def target() -> None:
         try:
-            box["summary"] = driver.run(duration, stop)
+            box["summary"] = driver.run(duration, request.stop, request.hurry)
         except BaseException as exc:  # the shell must report it, and shutdown still runs
             box["error"] = exc
 
     thread = threading.Thread(target=target, name="sea-hil-control", daemon=True)
     thread.start()
-    try:
-        while thread.is_alive():
-            thread.join(timeout=0.1)
-    except KeyboardInterrupt:
-        stop.set()
-        with contextlib.suppress(KeyboardInterrupt):
-            thread.join(timeout=5.0)
+    give_up: float | None = None
+    while thread.is_alive():
+        try:
+            thread.join(timeout=0.05)
+        except KeyboardInterrupt:
+            request.request()
+        if request.hurry.is_set() and give_up is None:
+            driver.link.disable_from_watchdog()  # torque off now, whatever the control thread does
+            give_up = time.monotonic() + HURRY_GRACE
+        if give_up is not None and time.monotonic() > give_up:
+            break
     if "error" in box:
         raise box["error"]  # type: ignore[misc]
     summary = box.get("summary")
-    if not isinstance(summary, RunSummary):
-        raise RuntimeError("the control thread did not stop within 5 s of the stop request; "
-                           "the amplifier is disabled by the shutdown that follows")
+    if not isinstance(summary, RunSummary):  # a hurried stop outran the control thread
+        summary = driver.summary_so_far()
     return summary
 
 

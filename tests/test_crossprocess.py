@@ -77,7 +77,7 @@ def test_sigkill_of_the_driver_midrun_makes_the_amplifier_cut_torque_within_its_
         rc = restarted.wait(timeout=60.0)
     except subprocess.TimeoutExpired:
         pytest.fail(f"the restarted driver did not finish within 60 s\n{restarted.output()}")
-    assert rc == 0 and "END_OF_RUN" in restarted.output(), f"exit code {rc}\n{restarted.output()}"
+    assert rc == 0 and "end of run, torque off" in restarted.output(), f"exit code {rc}\n{restarted.output()}"
 
 
 def test_clean_cross_process_run_ends_normally(remote_server, observers, crossprocess):
@@ -91,7 +91,7 @@ def test_clean_cross_process_run_ends_normally(remote_server, observers, crosspr
         pytest.fail(f"sea-hil run --duration 2 did not finish within 60 s\n{driver.output()}")
     out = driver.output()
     assert rc == 0, f"exit code {rc}\n{out}"
-    assert "END_OF_RUN" in out and "cycles           400" in out, out
+    assert "end of run, torque off" in out and "cycles           400" in out, out
     # The driver's last word to the amplifier is a disable, and the amplifier never faulted.
     frames = observer.snapshot()
     commands = [f.payload for f in frames if isinstance(f.payload, AmpCommand)]

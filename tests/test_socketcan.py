@@ -83,6 +83,6 @@ def test_clean_run_on_vcan0_ends_normally(observers, crossprocess):
     except subprocess.TimeoutExpired:
         pytest.fail(f"sea-hil run --duration 2 did not finish within 60 s\n{driver.output()}")
     out = driver.output()
-    assert rc == 0 and "END_OF_RUN" in out, out
+    assert rc == 0 and "end of run, torque off" in out, out
     commands = [f.payload for f in observer.snapshot() if isinstance(f.payload, AmpCommand)]
     assert commands and any(c.enable for c in commands) and not commands[-1].enable

@@ -34,7 +34,8 @@ def test_normal_lifecycle_and_reasons(config):
     d = sup.step(Observation(t=0.105))
     assert d.state is State.RUNNING and not d.changed
     d = sup.trip(1.0, Reason.END_OF_RUN, "end of run")
-    assert d.state is State.SAFE and not d.torque_enabled and d.stop_category == 0
+    # the end of a run is not a stop: torque off, and no stop category to report
+    assert d.state is State.SAFE and not d.torque_enabled and d.stop_category is None
     assert [s for _, s, _, _ in sup.transitions] == [State.BRINGUP, State.RUNNING, State.SAFE]
     assert all(text for *_, text in sup.transitions)
 
@@ -194,6 +195,24 @@ def test_safe_is_latched_until_an_explicit_reset_with_the_cause_gone(config):
     assert sup.reset(0.1, cause_gone=False).state is State.SAFE
     d = sup.reset(0.2, cause_gone=True)
     assert d.state is State.BRINGUP and d.reason is Reason.RESET
+
+
+@pytest.mark.parametrize("category", [0, 1])
+def test_an_operator_stop_takes_the_configured_category(config, category):
+    import dataclasses
+
+    cfg = dataclasses.replace(config, supervisor=dataclasses.replace(config.supervisor,
+                                                                     user_stop_category=category))
+    sup = running(cfg)
+    d = sup.trip(0.5, Reason.USER_STOP, "stop requested")
+    assert d.stop_category == category and d.reason is Reason.USER_STOP
+    if category == 0:
+        assert d.state is State.SAFE and not d.torque_enabled
+    else:  # controlled: damping only, then torque off after category1_duration
+        assert d.state is State.STOPPING and d.torque_enabled and d.dissipative_stop
+        t_end = 0.5 + cfg.supervisor.category1_duration
+        assert sup.step(Observation(t=t_end - 0.01)).state is State.STOPPING
+        assert sup.step(Observation(t=t_end)).state is State.SAFE
 
 
 def test_every_fault_reason_has_a_stop_category():

@@ -11,10 +11,13 @@ from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
+import time
 from datetime import datetime
 from pathlib import Path
 from typing import TextIO
 
+from sea_hil.cli import EXIT_BRINGUP, EXIT_OK, EXIT_SAFETY_STOP
 from sea_hil.cli.common import (
     add_bus_arg,
     add_config_args,
@@ -26,10 +29,14 @@ from sea_hil.cli.common import (
     parse_bus,
 )
 from sea_hil.config.loading import load_scenario
+from sea_hil.config.model import Config
+from sea_hil.errors import ConfigError
 from sea_hil.host.clock import RealtimeSettings
 from sea_hil.host.driver import Driver
+from sea_hil.host.signals import stop_on_signals
 from sea_hil.host.stats import RunSummary
 from sea_hil.resources import CONFIG_DIR
+from sea_hil.safety.supervisor import Reason
 from sea_hil.session import RunOptions, RunResult, run_session
 
 SAFETY_OVERRIDES = {
@@ -43,8 +50,8 @@ SAFETY_OVERRIDES = {
 def configure_parser(parser: argparse.ArgumentParser) -> None:
     add_config_args(parser)
     add_scenario_arg(parser, default="paper-pull-release")
-    add_bus_arg(parser, "rig bus, e.g. socketcan:can0 or remote:ws://127.0.0.1:54701/ "
-                        "(default: start the built-in virtual rig in-process)")
+    add_bus_arg(parser, "rig bus, e.g. socketcan:can0 or udp_multicast:ff11::5ea (default: rig.yaml's "
+                        "bus; its 'virtual' interface starts the built-in virtual rig in-process)")
     mode = parser.add_mutually_exclusive_group()
     mode.add_argument("--lockstep", dest="lockstep", action="store_true", default=None,
                       help="simulated time (default with the in-process rig)")
@@ -77,47 +84,93 @@ def overrides_from_args(args: argparse.Namespace) -> list[str]:
     return extra
 
 
-class StatusLine:
-    """The live one-line status (called from the status thread, never the control thread)."""
+#: terminal lines are kept within this many columns
+COLUMNS = 79
+#: without a terminal (a pipe, a file) the status is a plain line this often (s)
+PLAIN_STATUS_INTERVAL = 5.0
 
-    def __init__(self) -> None:
+
+def status_text(driver: Driver) -> str:
+    """One status line (at most :data:`COLUMNS` characters): time, state, q, E_p, P_act, K, D."""
+    out = driver.last_output
+    state = driver.supervisor.state.value
+    if out is None:
+        return f"{state} bring-up ..."
+    return (f"t {out.t:6.2f} s {state:<8} q {out.q:+5.2f} rad E_p {out.E_p:5.3f} J "
+            f"P {out.P_act:+5.2f} W K {out.K:4.2f} Nm/rad D {out.D:5.3f} Nms/rad")[:COLUMNS]
+
+
+class StatusLine:
+    """The live status (called from the status thread, never the control thread).
+
+    On a terminal it redraws one line; into a pipe or a file it prints a plain line every
+    :data:`PLAIN_STATUS_INTERVAL` s instead of carriage returns.
+    """
+
+    def __init__(self, stream: TextIO = sys.stderr) -> None:
+        self.stream = stream
+        self.tty = stream.isatty()
         self._reported = False  # the real-time settings were printed once
+        self._next_plain = 0.0
+        self.drawn = False  # a redrawn line is open (the caller ends it)
 
     def __call__(self, driver: Driver) -> None:
         if driver.last_output is not None and driver.realtime_report and not self._reported:
             self._reported = True
-            sys.stderr.write("\r" + "".join(f"  real-time: {line}\n" for line in driver.realtime_report))
-        out = driver.last_output
-        sup = driver.supervisor
-        if out is None:
-            text = f"  {sup.state.value:<9} bring-up ..."
-        else:
-            text = (f"  t {out.t:7.2f} s  {sup.state.value:<9} q {out.q:+6.2f} rad  E_p {out.E_p:6.3f} J  "
-                    f"P_act {out.P_act:+6.2f} W  K {out.K:5.3f}  D {out.D:6.4f}")
-        sys.stderr.write("\r" + text.ljust(100))
-        sys.stderr.flush()
+            self._line("".join(f"real-time: {line}\n" for line in driver.realtime_report).rstrip("\n"))
+        if self.tty:
+            self.stream.write("\r" + status_text(driver).ljust(COLUMNS))
+            self.drawn = True
+        elif time.monotonic() >= self._next_plain:
+            self._next_plain = time.monotonic() + PLAIN_STATUS_INTERVAL
+            self._line(status_text(driver))
+        self.stream.flush()
+
+    def _line(self, text: str) -> None:
+        self.stream.write(("\r" if self.tty else "") + text + "\n")
+
+    def end(self) -> None:
+        """Close a redrawn line."""
+        if self.drawn:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def describe_end(s: RunSummary) -> str:
+    """How the run ended, in words: a normal end is no stop; stops name their category."""
+    if s.reason == Reason.END_OF_RUN.name:
+        return "end of run, torque off"
+    if s.reason == Reason.USER_STOP.name:
+        return f"operator stop (category {s.stop_category}), torque off"
+    if s.stop_category is not None:
+        return f"category {s.stop_category} stop: {s.reason}, torque off"
+    return f"{s.final_state} ({s.reason})" if s.reason else "did not run"
 
 
 def print_summary(result: RunResult, file: TextIO = sys.stdout) -> None:
-    """A summary table of the run."""
+    """A summary table of the run (within :data:`COLUMNS` columns)."""
     s: RunSummary = result.summary
-    category = "" if s.stop_category is None else f", category {s.stop_category}"
     rows = [
-        ("cycles", f"{s.cycles}"),
-        ("final state", f"{s.final_state} ({s.reason}{category})"),
+        ("ended", describe_end(s)),
         ("reason", s.reason_text or "-"),
+        ("cycles", f"{s.cycles}"),
         ("peak E_p", f"{s.peaks.get('E_p', 0.0):.3f} J"),
         ("peak P_act", f"{s.peaks.get('P_act', 0.0):.3f} W"),
         ("peak |tau|", f"{s.peaks.get('tau', 0.0):.3f} Nm"),
         ("peak |current|", f"{s.peaks.get('current', 0.0):.3f} A"),
-        ("overruns", f"{s.overruns}"),
         ("missed feedback", f"{s.missed_feedback}"),
         ("rejected frames", ", ".join(f"{k} {v}" for k, v in s.rejected_frames.items()) or "0"),
     ]
-    for name, stats in (("lateness", s.lateness), ("compute", s.compute)):
-        if stats:
-            rows.append((name, "  ".join(f"{k} {v * 1e6:.0f} us" for k, v in stats.items())))
-    rows += [("real-time", line) for line in s.realtime_report]
+    if result.lockstep:  # wall-clock lateness means nothing in simulated time
+        speed = result.simulated_s / result.wall_s if result.wall_s > 0 else 0.0
+        rows.append(("time", f"{result.simulated_s:.2f} s simulated in {result.wall_s:.2f} s "
+                             f"({speed:.1f}x real time)"))
+    else:
+        rows.append(("overruns", f"{s.overruns}"))
+        for name, stats in (("lateness", s.lateness), ("compute", s.compute)):
+            if stats:
+                rows.append((name, "  ".join(f"{k} {v * 1e6:.0f} us" for k, v in stats.items())))
+        rows += [("real-time", line) for line in s.realtime_report]
     if result.bringup_error:
         rows.append(("bring-up", f"FAILED: {result.bringup_error}"))
     if result.dropped_log_records:
@@ -126,7 +179,8 @@ def print_summary(result: RunResult, file: TextIO = sys.stdout) -> None:
         rows.append(("log", str(result.log_path)))
     width = max(len(r[0]) for r in rows)
     for name, value in rows:
-        print(f"  {name:<{width}}  {value}", file=file)
+        for i, line in enumerate(textwrap.wrap(value, COLUMNS - width - 4) or [""]):
+            print(f"  {name if i == 0 else '':<{width}}  {line}", file=file)
 
 
 def default_log_path(scenario: str, out_dir: Path = Path("runs")) -> Path:
@@ -134,32 +188,45 @@ def default_log_path(scenario: str, out_dir: Path = Path("runs")) -> Path:
     return out_dir / f"{stamp}-{scenario}.mcap"
 
 
+def choose_bus(args: argparse.Namespace, config: Config) -> tuple[str, str] | None:
+    """The rig's bus: ``--bus``, else rig.yaml's ``bus`` section; None = the built-in virtual rig.
+
+    One rule for ``run`` and ``sim``: rig.yaml's ``virtual`` interface means the simulation
+    (in-process); any other configured interface is a real bus, never silently simulated.
+    """
+    if args.bus:
+        return parse_bus(args.bus)
+    bus = config.rig.bus
+    return None if bus.interface == "virtual" else (bus.interface, bus.channel)
+
+
 def run(args: argparse.Namespace) -> int:
     args.overrides = overrides_from_args(args)
     config = config_from_args(args)
     scenario = load_scenario(args.scenario, args.config_dir if args.config_dir else CONFIG_DIR)
-    bus = parse_bus(args.bus) if args.bus else None
+    bus = choose_bus(args, config)
     lockstep = (bus is None) if args.lockstep is None else args.lockstep
     if bus is not None and lockstep:
-        print("sea-hil run: --lockstep needs the in-process rig; with --bus the run is real time",
-              file=sys.stderr)
-        return 2
+        raise ConfigError("--lockstep", f"{bus[0]}:{bus[1]}",
+                          "lockstep needs the built-in virtual rig; a run on a bus is real time")
     log_path = None if args.no_log else (args.log or default_log_path(scenario.name))
-    if log_path is not None:
-        log_path.parent.mkdir(parents=True, exist_ok=True)
-    options = RunOptions(
-        duration=args.duration, lockstep=lockstep, bus=bus, log_path=log_path,
-        realtime=RealtimeSettings(fifo_priority=args.fifo_priority, cpu=args.cpu),
-        status=None if args.quiet else StatusLine(), log_epoch=args.log_epoch,
-        live=live_from_args(args), on_live=announce_live)
+    status = None if args.quiet else StatusLine()
     mode = "lockstep" if lockstep else "real time"
     where = "built-in virtual rig" if bus is None else f"{bus[0]}:{bus[1]}"
-    print(f"sea-hil run: scenario {scenario.name}, {where}, {mode}, {config.rig.control_rate:g} Hz, "
+    print(f"sea-hil run: {scenario.name}, {where}, {mode}, {config.rig.control_rate:g} Hz, "
           f"modulation {config.controller.safety.modulation.value}", file=sys.stderr)
-    result = run_session(config, scenario, options)
-    if not args.quiet:
-        sys.stderr.write("\n")
+    with stop_on_signals() as request:
+        options = RunOptions(
+            duration=args.duration, lockstep=lockstep, bus=bus, log_path=log_path,
+            realtime=RealtimeSettings(fifo_priority=args.fifo_priority, cpu=args.cpu),
+            status=status, log_epoch=args.log_epoch, live=live_from_args(args), on_live=announce_live,
+            stop=request)
+        result = run_session(config, scenario, options)
+    if status is not None:
+        status.end()
     print_summary(result)
     if result.bringup_error:
-        return 3
-    return 0 if result.ok else 1
+        return EXIT_BRINGUP
+    if request.signal is not None and result.summary.reason == Reason.USER_STOP.name:
+        return 128 + request.signal  # the shell's convention: 130 for SIGINT, 143 for SIGTERM
+    return EXIT_OK if result.ok else EXIT_SAFETY_STOP

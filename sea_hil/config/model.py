@@ -230,6 +230,9 @@ class SupervisorConfig:
     model_check_relative: float = param(unit="-", ge=0.0, le=1.0,
                                         doc="plus this share of the net torque impulse (Kt, B uncertainty)")
     bringup_timeout: float = param(unit="s", gt=0.0, le=60.0, doc="wait for each bring-up step")
+    user_stop_category: int = param(ge=0, le=1, doc=(
+        "stop category of an operator stop (Ctrl-C, SIGTERM, a script's stop): 0 = torque off at once; "
+        "1 = damping only for category1_duration, then torque off"))
     post_stop_observation: float = param(unit="s", ge=0.0, le=60.0,
                                          doc="Sync with torque off after a stop: the log shows its effect")
 

@@ -74,6 +74,7 @@ class Driver:
         self.last_output: ControlOutput | None = None
         self.realtime_report: list[str] = []  # what the real-time settings did (real time only)
         self._bus_passive = False
+        self._stats: RunStats | None = None
 
     # ------------------------------------------------------------------ bring-up
 
@@ -98,12 +99,18 @@ class Driver:
 
     # ------------------------------------------------------------------- the loop
 
-    def run(self, duration: float | None = None, stop: threading.Event | None = None) -> RunSummary:
-        """Run the control loop until ``duration`` (s of clock time), ``stop``, or a safety stop."""
+    def run(self, duration: float | None = None, stop: threading.Event | None = None,
+            hurry: threading.Event | None = None) -> RunSummary:
+        """Run the control loop until ``duration`` (s of clock time), ``stop``, or a safety stop.
+
+        ``stop`` is an operator stop (reason USER_STOP, ``supervisor.user_stop_category``: torque
+        off at once, or the controlled stop first); ``hurry`` skips what is left after the stop
+        (the controlled stop's damping phase and the post-stop observation): torque off now.
+        """
         period = self.period
         deadline_frac = self.config.supervisor.feedback_deadline
         n_max = None if duration is None else max(1, round(duration / period))
-        stats = RunStats()
+        stats = self._stats = RunStats()
         if self.realtime is not None:
             self._start_realtime()
         sup = self.supervisor
@@ -115,9 +122,13 @@ class Driver:
         latency = 0.0  # s after its sample at which the previous command took effect
         try:
             while sup.state is not State.SAFE:
-                if stop is not None and stop.is_set():
-                    self._stop(Reason.USER_STOP, "stop requested")
+                if hurry is not None and hurry.is_set():
+                    self._stop(Reason.USER_STOP, "stop requested twice: torque off at once", at_once=True)
                     break
+                if stop is not None and stop.is_set() and sup.state is State.RUNNING:
+                    decision = self._stop(Reason.USER_STOP, "stop requested by the operator")
+                    if decision.state is State.SAFE:
+                        break
                 if n_max is not None and k >= n_max and sup.state is State.RUNNING:
                     self._stop(Reason.END_OF_RUN, "end of run")
                     break
@@ -157,7 +168,7 @@ class Driver:
                     self._event(level, f"supervisor -> {decision.state.value}: "
                                        f"{decision.reason.name}: {decision.text}")
                 k += 1
-            self._observe_after_stop(t_start + k * period)
+            self._observe_after_stop(t_start + k * period, hurry)
         except BaseException as exc:
             # Torque off from the control thread itself, at once, and say why in the log.
             self._stop(Reason.EXCEPTION, f"control loop failed: {exc!r}")
@@ -189,11 +200,25 @@ class Driver:
                       bus_error=self.link.bus_error,
                       stalled=self.stall is not None and self.stall.tripped.is_set())
 
-    def _stop(self, reason: Reason, text: str) -> None:
-        """A stop requested by the host itself: the supervisor's decision, logged and sent at once."""
-        decision = self.supervisor.trip(self._since_bringup(), reason, text)
+    def _stop(self, reason: Reason, text: str, at_once: bool = False) -> Decision:
+        """A stop requested by the host itself: the supervisor's decision, logged; torque off in the
+        same cycle unless it is a controlled stop (the next cycles run its damping-only control).
+        ``at_once`` cuts a controlled stop short."""
+        t = self._since_bringup()
+        decision = self.supervisor.trip(t, reason, text)
+        if at_once:
+            decision = self.supervisor.torque_off_now(t, text)
         self._log_supervisor(True)
-        self.link.send(self.cycle.command(decision, None, self.link.cycle))
+        if not decision.torque_enabled:
+            self.link.disable()
+        if decision.changed:
+            self._event("INFO" if reason in NORMAL_REASONS else "WARNING",
+                        f"supervisor -> {decision.state.value}: {decision.reason.name}: {decision.text}")
+        return decision
+
+    def summary_so_far(self) -> RunSummary:
+        """The supervisor's view when the loop could not hand over its own summary."""
+        return self._summary(self._stats if self._stats is not None else RunStats())
 
     def _summary(self, stats: RunStats) -> RunSummary:
         sup = self.supervisor
@@ -213,11 +238,13 @@ class Driver:
             self._bus_passive = True
             self._event("WARNING", "CAN controller is error-passive (many bus errors)")
 
-    def _observe_after_stop(self, t_next: float) -> None:
+    def _observe_after_stop(self, t_next: float, hurry: threading.Event | None = None) -> None:
         """Keep the cycle going with torque off for ``post_stop_observation`` s (frames logged)."""
         period = self.period
         deadline_frac = self.config.supervisor.feedback_deadline
         for i in range(round(self.config.supervisor.post_stop_observation / period)):
+            if hurry is not None and hurry.is_set():
+                return
             scheduled = t_next + i * period
             self.clock.sleep_until(scheduled)
             deadline = scheduled + deadline_frac * period

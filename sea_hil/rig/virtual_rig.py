@@ -16,8 +16,14 @@ amplifier, which counts a rejected AmpCommand in ``AmpStatus.RejectedCommands`` 
 the command watchdog) and answers a rejected Configure or FaultReset with Ack BAD_E2E.
 ``AmpCommand.SyncEcho`` is not checked. Frames of other nodes are ignored.
 
+Scenario time. The scenario -- the world acting on the load, the plant from its initial state,
+the fault schedule -- starts (t = 0) at the first valid Sync of a host (the host's bring-up);
+until then the plant holds its initial state, however long the rig has been up.  A later host's
+bring-up (a Configure while running, as after a host restart) starts it again from the
+beginning at that host's first Sync.
+
 Sync. On each valid Sync the plant advances (lockstep: exactly one control period, except on
-the very first Sync, which samples t = 0; real time: the plant runs continuously), the
+the Sync that starts the scenario, which samples t = 0; real time: the plant runs continuously), the
 injections and watchdogs are evaluated, then the encoder node answers ``EncoderFeedback``
 (SyncEcho = CycleCounter mod 256) and the amplifier node ``AmpStatus`` (state, actual current,
 latched faults, rejected-command count, SyncEcho, supply voltage). An invalid Sync is ignored:
@@ -108,7 +114,9 @@ class VirtualRig:
         self._rx = Endpoint(self.codec)
         # both nodes share the DBC's heartbeat period
         self._heartbeat = HeartbeatTimer(self.codec.heartbeat_period(Node.ENCODER))
-        self._synced = False
+        #: the scenario (world time, plant, fault schedule) runs from a host's first Sync
+        self.scenario_running = False
+        self._rearm = False  # a new host configured the rig: its next Sync restarts the scenario
         # real time
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
@@ -213,13 +221,32 @@ class VirtualRig:
             else:
                 self.faulty_bus.send(Node.AMPLIFIER, item)
 
+    def _start_scenario(self) -> None:
+        """t = 0: the world, the plant's initial state and the fault schedule start now."""
+        if self._rearm:  # a new session: from the initial state, with the schedule from its start
+            self.injector = FaultInjector(self.scenario.faults, self.config.rig.bus.bitrate,
+                                          on_event=self._event,
+                                          on_amplifier_fault=self._inject_amplifier_fault)
+            self.faulty_bus.injector = self.injector
+            self._rearm = False
+        self.t = 0.0
+        self.state = self.world.initial_state(self.config.rig)
+        self._rt_plant_clock = self.clock()
+        self.scenario_running = True
+        self._event("info", f"scenario {self.scenario.name!r} starts: a host is syncing")
+
     def _advance_period(self) -> None:
+        if not self.scenario_running:
+            return
         amp = self.amplifier
         self.state = self.plant.step(self.state, amp.applied_current, self.world, self.t, amp.current_limit)
         self.t += self.dt
 
     def _advance_realtime(self, now: float) -> None:
         """Whole sub-steps up to ``now`` (no matrix exponential in the loop)."""
+        if not self.scenario_running:
+            self._rt_plant_clock = now
+            return
         h = self.plant.h
         n = int((now - self._rt_plant_clock) / h)
         if n <= 0:
@@ -252,6 +279,8 @@ class VirtualRig:
                 self.amplifier.host_heartbeat(now)
             case Configure() as c:
                 self._apply(self.amplifier.configure(c, result.counter))
+                if self.scenario_running and self.amplifier.state is AmpState.DISABLED:
+                    self._rearm = True  # a host's bring-up: its next Sync starts the scenario again
             case FaultReset():
                 self._apply(self.amplifier.fault_reset(result.counter, now, t=self.t,
                                                        theta_dot=self.state.theta_dot))
@@ -265,9 +294,10 @@ class VirtualRig:
             return 0
 
     def _on_sync(self, sync: Sync, now: float) -> None:
-        if self.lockstep and self._synced:
+        if self._rearm or not self.scenario_running:
+            self._start_scenario()  # this Sync samples t = 0
+        elif self.lockstep:
             self._advance_period()
-        self._synced = True
         self.encoder.on_sync()
         self._housekeeping(now)
         echo = self.codec.sync_echo(sync.cycle)

@@ -65,7 +65,9 @@ class Reason(enum.IntEnum):
 #: Reasons that end a run without a fault.
 NORMAL_REASONS = frozenset({Reason.END_OF_RUN, Reason.USER_STOP})
 
-#: Stop category each fault reason leads to (0: torque off at once; 1: controlled stop).
+#: Stop category each stop reason leads to (0: torque off at once; 1: controlled stop).  The end
+#: of a run is not a stop (torque off, no category); an operator stop (USER_STOP) takes
+#: ``supervisor.user_stop_category``.
 STOP_CATEGORY: dict[Reason, int] = {
     Reason.FEEDBACK_LOST: 0,
     Reason.ENCODER_ERROR: 0,
@@ -80,7 +82,6 @@ STOP_CATEGORY: dict[Reason, int] = {
     Reason.BUS_ERROR: 0,
     Reason.STALL: 0,
     Reason.EXCEPTION: 0,
-    Reason.END_OF_RUN: 0,
     Reason.USER_STOP: 0,
     Reason.LOOP_OVERRUN: 1,
     Reason.ENERGY_LIMIT: 1,
@@ -149,6 +150,7 @@ class Supervisor:
         self.max_step_q = sup.max_velocity * self.period
         self.max_torque = sup.max_torque
         self.stop_duration = sup.category1_duration
+        self.user_stop_category = sup.user_stop_category
         self.violation_time = sup.energy_violation_time
         self.stop_on_active = sup.stop_active_behaviour
         safety = config.controller.safety
@@ -204,14 +206,18 @@ class Supervisor:
         return self._decision(True)
 
     def trip(self, t: float, reason: Reason, text: str) -> Decision:
-        """Request a stop for ``reason``; category from :data:`STOP_CATEGORY`.
+        """Request a stop for ``reason``; category from :data:`STOP_CATEGORY` (END_OF_RUN: none).
 
         A category-0 request always wins; a category-1 request during a stop
         already in progress is ignored (the first cause is kept).
         """
-        category = STOP_CATEGORY.get(reason, 0)
         if self.state is State.SAFE:
             return self._decision(False)
+        if reason is Reason.END_OF_RUN:  # not a stop: torque off, no category
+            self.stop_category = None
+            self._go(t, State.SAFE, reason, text)
+            return self._decision(True)
+        category = self.user_stop_category if reason is Reason.USER_STOP else STOP_CATEGORY.get(reason, 0)
         if self.state is State.STOPPING and category == 1:
             return self._decision(False)
         self.stop_category = category
@@ -221,6 +227,13 @@ class Supervisor:
         else:
             self._go(t, State.SAFE, reason, text)
         return self._decision(True)
+
+    def torque_off_now(self, t: float, text: str) -> Decision:
+        """End a stop in progress at once (STOPPING -> SAFE, reason and category kept)."""
+        if self.state is State.STOPPING:
+            self._go(t, State.SAFE, self.reason, f"{self.text}; {text}")
+            return self._decision(True)
+        return self._decision(False)
 
     def reset(self, t: float, cause_gone: bool) -> Decision:
         """Explicit reset request: SAFE -> BRINGUP only when the cause is gone."""
