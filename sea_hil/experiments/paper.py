@@ -1,42 +1,59 @@
 """``sea-hil experiment paper``: the paper's Sec. IV experiment on the virtual rig, with a report.
 
-Two lockstep runs with the paper's settings from ``configs/`` (200 Hz, K = k/2,
-zeta = 1, E_max = 0.25 J, P_act_max = 0.25 W): modulation off on the +-2 rad
-pull-and-release (Figs. 6-7), then modulation on including the +-4 rad pull
-(Figs. 8-10).  Each run is logged to its own MCAP; the report (Markdown + PNG
-figures) is computed from the logs alone, so it says what a user would find in
-them, and puts sea-hil's numbers next to the paper's.
+W. Roozing, S. S. Groothuis, S. Stramigioli, "Energy-based Safety in Series Elastic Actuation".
+Lockstep runs with the settings of ``configs/`` (the paper's: 200 Hz, K = k/2, zeta = 1,
+E_max = 0.25 J, P_act_max = 0.25 W) plus any ``--set`` overrides: modulation off on the +-2 rad
+pull-and-release (Figs. 6-7), then modulation on including the +-4 rad pulls (Figs. 8-10).
+Each run is logged to its own MCAP; every number of the report (Markdown + PNG figures) is
+computed from the logs (plus the scenario's release times), so it says what a user would find in
+them, and is put next to the paper's.
+
+A run is a :class:`Case` (a column of the report): a scenario, the modulation and any further
+settings of its own (``overrides``, e.g. another torque law), compared with one of the paper's
+two experiments (``paper``).  A variant is one more entry of :data:`CASES`; its column, its
+settings and its notes on the differences from the paper follow from it.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
 
 import numpy as np
 
-from sea_hil.config.model import Config
+from sea_hil.config.model import Config, SafetyMode
 from sea_hil.config.scenario import Scenario
+from sea_hil.control.estimator import velocity_delay
+from sea_hil.errors import LogError
 from sea_hil.log.reader import LOG_TIME, Log
 from sea_hil.resources import layout_path
-from sea_hil.session import RunResult
+
+CITATION = ('W. Roozing, S. S. Groothuis and S. Stramigioli, "Energy-based Safety in Series Elastic '
+            'Actuation"')
 
 
 @dataclass(frozen=True)
 class Case:
-    """One run of the experiment."""
+    """One run of the experiment: a column of the report."""
 
     key: str
-    title: str
     scenario: str
     modulation: str
     figures: str  # the paper's figures this run corresponds to
+    paper: str  # which of the paper's experiments (a key of PAPER) it is compared with
+    overrides: tuple[str, ...] = ()  # further settings of this run (a variant), as --set KEY=VALUE
+
+    def run_overrides(self) -> list[str]:
+        """The ``--set`` overrides this run adds to the user's (they come last, so they win)."""
+        return [f"controller.safety.modulation={self.modulation}", *self.overrides]
 
 
 CASES = (
-    Case("off", "safety off (no modulation)", "paper-pull-release", "off", "Figs. 6-7"),
-    Case("on", "safety on (E_max = P_max = 0.25)", "paper-pull-release-4rad", "on", "Figs. 8-10"),
+    Case("off", "paper-pull-release", "off", "Figs. 6-7", "off"),
+    Case("on", "paper-pull-release-4rad", "on", "Figs. 8-10", "on"),
 )
 
 #: What the paper reports in Sec. IV (read off the text; the figures are not numeric data).
@@ -44,6 +61,10 @@ PAPER = {
     "off": {"E_p": "approx. 0.7 J", "tau": "approx. 0.66 Nm", "P_act": "over 3.3 W"},
     "on": {"E_p": "limited to 0.25 J", "tau": "lower than off", "P_act": "almost 0.6 W"},
 }
+#: The paper's numbers behind PAPER's text (J, W).
+PAPER_E_OFF = 0.7
+PAPER_P_OFF_BOUND = 3.3
+PAPER_P_ON_PEAK = 0.6
 
 #: Simulated seconds of the shortened (``--short``) runs: the first pull and its release.
 SHORT_DURATION = 7.0
@@ -52,18 +73,105 @@ HELD_SPEED = 0.05
 HELD_DEFLECTION = 0.5
 #: "Above a limit" means above it by more than float round-off (E_p = E_max exactly when limited).
 ABOVE = 1.0 + 1e-9
-#: After a release, the actuation power must be back under P_max within this time (s)
-#: for the report to call it "converging quickly".
+#: After a release, the actuation power must be back under P_max within this time (s) -- and stay
+#: under it until the hand takes the load again -- for "converges quickly".
 CONVERGENCE_WINDOW = 1.0
+#: "Limited to E_max": the peak E_p within this share of E_max, on both sides (reached, not exceeded).
+ENERGY_TOLERANCE = 0.02
+#: ... and the energy of the spring the load really feels while held within this share above it.
+HELD_ENERGY_TOLERANCE = 0.05
+#: "A significant reduction": the modulated peak below this share of the unmodulated one.
+REDUCTION = 0.5
+#: The time after each release (s) over which the velocity estimate's lag is fitted.
+LAG_WINDOW = 0.2
 
 
-@dataclass
+#: What each modulation law is (a law without an entry is named by its config value).
+MODULATION_TEXT = {SafetyMode.ON: "on: eqs. (16)-(19)", SafetyMode.OFF: "off: nominal K and D"}
+
+
+def case_title(case: Case, config: Config) -> str:
+    """What a run is, with the values in force (``config`` is the run's own)."""
+    safety = config.controller.safety
+    if safety.modulation is SafetyMode.OFF:
+        title = "safety off (no modulation)"
+    else:
+        title = (f"safety {safety.modulation.value} (E_max = {safety.energy_max:g} J, "
+                 f"P_max = {safety.power_max:g} W)")
+    return f"{title} [{', '.join(case.overrides)}]" if case.overrides else title
+
+
+def settings(config: Config) -> dict[str, str]:
+    """The settings of a run that the paper names, as in force (label -> value with unit)."""
+    imp, safety = config.controller.impedance, config.controller.safety
+    k = config.rig.plant.spring_stiffness
+    off_note = " (not in force: modulation off)" if safety.modulation is SafetyMode.OFF else ""
+    return {
+        "control rate": f"{config.rig.control_rate:g} Hz",
+        "K_nominal": f"{imp.nominal_stiffness_ratio:g} k = {imp.nominal_stiffness_ratio * k:.4g} Nm/rad",
+        "zeta": f"{imp.damping_ratio:g}",
+        "modulation": MODULATION_TEXT.get(safety.modulation, safety.modulation.value),
+        "E_max": f"{safety.energy_max:g} J{off_note}",
+        "P_max": f"{safety.power_max:g} W{off_note}",
+        "torque law": imp.torque_law.value,
+    }
+
+
+def settings_line(runs: Sequence[tuple[str, Config]]) -> str:
+    """One line of the settings in force: the ones all runs share once, the others per run."""
+    table = [(key, settings(config)) for key, config in runs]
+    parts = []
+    for label in ("control rate", "K_nominal", "zeta", "torque law"):
+        values = {s[label] for _, s in table}
+        parts.append(f"{label} {values.pop()}" if len(values) == 1 else
+                     f"{label} " + ", ".join(f"{s[label]} ({key})" for key, s in table))
+    mods = []
+    for key, config in runs:
+        safety = config.controller.safety
+        mods.append(f"{safety.modulation.value} ({key})" if safety.modulation is SafetyMode.OFF else
+                    f"{safety.modulation.value} ({key}: E_max {safety.energy_max:g} J, "
+                    f"P_max {safety.power_max:g} W)")
+    return ", ".join(parts) + "; modulation " + ", ".join(mods)
+
+
+# ------------------------------------------------------------------------------ analysis
+
+
+@dataclass(frozen=True)
+class Release:
+    """The actuation power after one release of the load (times in s of the scenario, W, Nm).
+
+    The window runs from the release to when the hand takes the load again (``end``: the next
+    grab's start, or the end of the run).  ``above_true``/``above``: how long after the release
+    the true/measured power is last above P_max, plus one period, i.e. when it is back under it
+    for good; None when it never exceeds P_max in the window.
+    """
+
+    t: float
+    end: float
+    q0: float  # rad, the true load angle at the release
+    P_true_peak: float
+    P_peak: float
+    t_peak: float  # time of the measured peak
+    above_true: float | None
+    above: float | None
+    P_law_at_peak: float  # tau* q_dot at the measured peak: the power the law asks for (eq. 19)
+    tau_at_peak: float  # measured spring torque there
+    tau_ref_at_peak: float  # tau* there
+    K_at_peak: float  # rendered stiffness there, Nm/rad
+    tau_ref_rate: float  # largest |d tau*/dt| in the 0.1 s after the release, Nm/s
+
+
+@dataclass(frozen=True)
 class Metrics:
-    """Peaks and times computed from one log."""
+    """Peaks and times computed from one log (SI units)."""
 
-    duration: float
+    duration: float  # s of control
     E_p_peak: float
     held_energy_true: float  # max 1/2 |tau q| of the true state while the load is held still, J
+    held_energy_true_median: float  # its median over the holds, J
+    held_energy_true_t: float  # s, when the max is
+    held_torque_ratio: float  # true tau / tau* there (1 = the law's torque exactly)
     tau_peak: float
     P_act_peak: float
     P_act_true_peak: float
@@ -72,9 +180,29 @@ class Metrics:
     time_above_P_true: float
     longest_P_excursion: float
     longest_P_excursion_true: float
-    P_after_release: list[float]  # measured P_act CONVERGENCE_WINDOW after each release
-    final_state: str
-    final_reason: str
+    releases: list[Release] = field(default_factory=list)
+    velocity_lag: float = math.nan  # s, least-squares lag of the measured q_dot behind the true one
+    peak_q_dot_true: float = math.nan  # rad/s, true load speed at the true power peak
+    peak_q_dot: float = math.nan  # rad/s, measured load speed there
+    peak_tau_true: float = math.nan  # Nm, true spring torque there
+    peak_tau: float = math.nan  # Nm, measured spring torque there
+    final_state: str = ""
+    final_reason: str = ""
+
+
+def ideal_release_peak(K: float, D: float, M: float, q0: float, horizon: float = 2.0,
+                       step: float = 1e-4) -> float:
+    """Peak P_act (W) of an ideally rendered impedance (7), M q_dd = -K q - D q_dot, released at
+    rest from q0 (rad): the load alone on the spring-damper, sampled exactly every ``step`` s."""
+    from scipy.linalg import expm
+
+    phi = expm(np.array([[0.0, 1.0], [-K / M, -D / M]]) * step)
+    x = np.array([q0, 0.0])
+    peak = 0.0
+    for _ in range(int(horizon / step)):
+        x = phi @ x
+        peak = max(peak, float(-(K * x[0] + D * x[1]) * x[1]))
+    return peak
 
 
 def _excursions(t: np.ndarray, above: np.ndarray) -> float:
@@ -94,136 +222,438 @@ def _excursions(t: np.ndarray, above: np.ndarray) -> float:
 
 def release_times(scenario: Scenario) -> list[float]:
     """When the scenario's hand lets go of the load (s)."""
+    return [r for r, _ in release_segments(scenario, math.inf)]
+
+
+def release_segments(scenario: Scenario, run_end: float) -> list[tuple[float, float]]:
+    """(release, next grab's start or ``run_end``) for each release within the run (s)."""
     hand = scenario.config.hand
-    return [] if hand is None else [g.release for g in hand.grabs]
+    grabs = [] if hand is None else list(hand.grabs)
+    out = []
+    for i, g in enumerate(grabs):
+        end = grabs[i + 1].start if i + 1 < len(grabs) else run_end
+        if g.release < run_end:
+            out.append((g.release, min(end, run_end)))
+    return out
+
+
+def _last_above(t: np.ndarray, p: np.ndarray, limit: float, release: float, period: float) -> float | None:
+    above = np.flatnonzero(p > limit * ABOVE)
+    return None if not above.size else float(t[above[-1]] + period - release)
 
 
 def analyse(log_path: Path, config: Config, scenario: Scenario) -> Metrics:
-    """The report's numbers, from the log alone (plus the scenario's release times)."""
+    """The report's numbers, from the log alone (plus the scenario's release times).
+
+    Times are the scenario's (the rig's plant time, from ``/sim/truth``), so a release lines up
+    with the hand of the scenario.
+    """
     log = Log(log_path)
     energy = log.arrays("/safety/energy")
     state = log.arrays("/sea/state")
+    imp = log.arrays("/safety/impedance")
     truth = log.arrays("/sim/truth")
-    t = energy[LOG_TIME] * 1e-9
-    t0 = t[0] if t.size else 0.0
-    t = t - t0
     dt = config.rig.period
     e_max = config.controller.safety.energy_max
     p_max = config.controller.safety.power_max
     if truth.get(LOG_TIME) is None or not truth[LOG_TIME].size:
-        raise ValueError(f"{log_path}: no /sim/truth (the report needs the virtual rig's ground truth)")
+        raise LogError(f"{log_path}: no /sim/truth (the report needs the virtual rig's ground truth)")
+    if energy.get(LOG_TIME) is None or not energy[LOG_TIME].size:
+        raise LogError(f"{log_path}: no /safety/energy (the run has no control cycle)")
+    t_ns = energy[LOG_TIME]
     # the true state while the controller ran (after its last cycle the torque is off: the
     # post-stop observation belongs to the stop, not to the rendered impedance)
-    tt = truth[LOG_TIME] * 1e-9 - t0
-    controlled = tt <= (t[-1] if t.size else 0.0)
+    controlled = truth[LOG_TIME] <= t_ns[-1]
     truth = {name: values[controlled] for name, values in truth.items()}
-    tt = tt[controlled]
+    tt = truth["t"]
+    # the true sample at (or just before) each cycle, and the cycles on the plant's time line
+    at = np.clip(np.searchsorted(truth[LOG_TIME], t_ns, side="right") - 1, 0, None)
+    t = tt[at] + (t_ns - truth[LOG_TIME][at]) * 1e-9
     p_true = truth["P_act"]
-    held = (np.abs(truth["q_dot"]) < HELD_SPEED) & (np.abs(truth["q"]) > HELD_DEFLECTION)
-    after = []
-    for release in release_times(scenario):
-        idx = np.searchsorted(t, release + CONVERGENCE_WINDOW)
-        if idx < t.size:
-            after.append(float(energy["P_act"][idx]))
+    p_meas = energy["P_act"]
+    q_dot_true_c, q_dot_c = truth["q_dot"][at], state["q_dot"]
+
+    held = (np.abs(truth["q_dot"][at]) < HELD_SPEED) & (np.abs(truth["q"][at]) > HELD_DEFLECTION)
+    held_energy = 0.5 * np.abs(truth["tau"][at] * truth["q"][at])
+    k_held = int(np.flatnonzero(held)[np.argmax(held_energy[held])]) if held.any() else -1
+
+    releases = []
+    lag_num = lag_den = 0.0
+    accel_true = np.gradient(q_dot_true_c, t) if t.size > 1 else np.zeros_like(t)
+    for r, end in release_segments(scenario, float(t[-1]) + dt):
+        wt, wc = (tt >= r) & (tt < end), (t >= r) & (t < end)
+        if not wc.any():
+            continue
+        i = int(np.flatnonzero(wc)[np.argmax(p_meas[wc])])
+        soon = wc & (t < r + 0.1)
+        rate = np.abs(np.diff(state["tau_ref"][soon])) / dt if soon.sum() > 1 else np.zeros(1)
+        releases.append(Release(
+            t=r, end=end, q0=float(np.interp(r, tt, truth["q"])),
+            P_true_peak=float(np.max(p_true[wt])) if wt.any() else math.nan,
+            P_peak=float(p_meas[i]), t_peak=float(t[i]),
+            above_true=_last_above(tt[wt], p_true[wt], p_max, r, dt),
+            above=_last_above(t[wc], p_meas[wc], p_max, r, dt),
+            P_law_at_peak=float(state["tau_ref"][i] * state["q_dot"][i]),
+            tau_at_peak=float(state["tau"][i]), tau_ref_at_peak=float(state["tau_ref"][i]),
+            K_at_peak=float(imp["K"][i]), tau_ref_rate=float(np.max(rate))))
+        fit = (t >= r) & (t < min(end, r + LAG_WINDOW))  # q_dot_meas(t) ~ q_dot_true(t - lag)
+        lag_num += float(np.sum((q_dot_true_c[fit] - q_dot_c[fit]) * accel_true[fit]))
+        lag_den += float(np.sum(accel_true[fit] ** 2))
+
+    j = int(np.argmax(p_true[at]))  # the cycle of the true power peak
     sup = log.messages("/safety/supervisor")
     return Metrics(
-        duration=float(t[-1]) if t.size else 0.0,
+        duration=float(t[-1] - t[0]),
         E_p_peak=float(np.nanmax(energy["E_p"])),
-        held_energy_true=float(np.max(0.5 * np.abs(truth["tau"][held] * truth["q"][held])))
-        if held.any() else float("nan"),
+        held_energy_true=float(held_energy[k_held]) if k_held >= 0 else math.nan,
+        held_energy_true_median=float(np.median(held_energy[held])) if k_held >= 0 else math.nan,
+        held_energy_true_t=float(t[k_held]) if k_held >= 0 else math.nan,
+        held_torque_ratio=float(truth["tau"][at][k_held] / state["tau_ref"][k_held])
+        if k_held >= 0 else math.nan,
         tau_peak=float(np.nanmax(np.abs(state["tau"]))),
-        P_act_peak=float(np.nanmax(energy["P_act"])),
-        P_act_true_peak=float(np.nanmax(p_true)) if p_true.size else float("nan"),
+        P_act_peak=float(np.nanmax(p_meas)),
+        P_act_true_peak=float(np.nanmax(p_true)) if p_true.size else math.nan,
         time_above_E=float(np.sum(energy["E_p"] > e_max * ABOVE) * dt),
-        time_above_P=float(np.sum(energy["P_act"] > p_max * ABOVE) * dt),
+        time_above_P=float(np.sum(p_meas > p_max * ABOVE) * dt),
         time_above_P_true=float(np.sum(p_true > p_max * ABOVE) * dt),
-        longest_P_excursion=_excursions(t, energy["P_act"] > p_max),
-        longest_P_excursion_true=_excursions(tt, p_true > p_max) if p_true.size else float("nan"),
-        P_after_release=after,
+        longest_P_excursion=_excursions(t, p_meas > p_max * ABOVE),
+        longest_P_excursion_true=_excursions(tt, p_true > p_max * ABOVE) if p_true.size else math.nan,
+        releases=releases,
+        velocity_lag=lag_num / lag_den if lag_den > 0 else math.nan,
+        peak_q_dot_true=float(q_dot_true_c[j]), peak_q_dot=float(q_dot_c[j]),
+        peak_tau_true=float(truth["tau"][at][j]), peak_tau=float(state["tau"][j]),
         final_state=sup[-1]["state"] if sup else "",
         final_reason=sup[-1]["reason"] if sup else "",
     )
 
 
-def claims(m_off: Metrics, m_on: Metrics, config: Config) -> list[tuple[str, bool, str]]:
-    """The paper's qualitative claims, each with a verdict and the numbers behind it."""
+# -------------------------------------------------------------------------------- claims
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One of the paper's claims, its verdict on the logs and the numbers behind it."""
+
+    key: str
+    text: str
+    holds: bool
+    numbers: str
+    why_not: str = ""  # what failed, when it does not hold
+
+
+def _ok(x: float, test: Callable[[float], bool]) -> bool:
+    """``test(x)`` for a finite x; a NaN (nothing measured) never passes."""
+    return math.isfinite(x) and test(x)
+
+
+def _back(a: float | None) -> str:
+    return "never above" if a is None else f"+{a:.3f} s"
+
+
+def _release_text(r: Release) -> str:
+    return (f"{r.t:g} s: peak {r.P_true_peak:.3f} / {r.P_peak:.3f} W, back under P_max at "
+            f"{_back(r.above_true)} / {_back(r.above)}")
+
+
+def claims(m_off: Metrics, m_on: Metrics, config: Config) -> list[Claim]:
+    """The paper's qualitative claims, each with a verdict and the numbers behind it.
+
+    ``config`` is the modulated run's (its E_max and P_max are the limits in force).
+    """
     e_max = config.controller.safety.energy_max
     p_max = config.controller.safety.power_max
-    return [
-        ("Without modulation, releasing the stored energy gives a peak actuation power of over 3.3 W",
-         m_off.P_act_true_peak > 3.3,
-         f"true peak {m_off.P_act_true_peak:.2f} W, measured {m_off.P_act_peak:.2f} W"),
-        (f"With modulation, the stored energy is limited to E_max = {e_max} J",
-         m_on.E_p_peak <= 1.02 * e_max and m_on.held_energy_true <= 1.05 * e_max,
-         f"peak E_p {m_on.E_p_peak:.3f} J (eq. 16); energy of the spring the load really feels while "
-         f"held, 1/2 |tau q| from the rig's true state: {m_on.held_energy_true:.3f} J"),
-        ("With modulation, the power is briefly above the limit just after release, then converges",
-         m_on.longest_P_excursion < CONVERGENCE_WINDOW and all(p <= p_max for p in m_on.P_after_release),
-         f"longest excursion above {p_max} W: {m_on.longest_P_excursion:.3f} s measured, "
-         f"{m_on.longest_P_excursion_true:.3f} s true; P_act {CONVERGENCE_WINDOW:g} s after each release: "
-         + ", ".join(f"{p:.3f} W" for p in m_on.P_after_release)),
-        ("With modulation, the peak power is a significant reduction over the unmodulated run",
-         m_on.P_act_true_peak < 0.5 * m_off.P_act_true_peak,
-         f"{m_on.P_act_true_peak:.2f} W vs {m_off.P_act_true_peak:.2f} W (true)"),
-    ]
+    out = []
+
+    why = "" if _ok(m_off.P_act_true_peak, lambda x: x > PAPER_P_OFF_BOUND) else (
+        f"the true peak {m_off.P_act_true_peak:.2f} W is not over {PAPER_P_OFF_BOUND} W")
+    out.append(Claim(
+        "off_peak_power",
+        f"Without modulation, releasing the stored energy gives a peak actuation power of over "
+        f"{PAPER_P_OFF_BOUND} W", not why,
+        f"true peak {m_off.P_act_true_peak:.2f} W, measured {m_off.P_act_peak:.2f} W", why))
+
+    whys = []
+    if not _ok(m_on.E_p_peak, lambda x: x <= (1 + ENERGY_TOLERANCE) * e_max):
+        whys.append(f"peak E_p {m_on.E_p_peak:.3f} J is above E_max = {e_max:g} J (+{ENERGY_TOLERANCE:.0%})")
+    elif not _ok(m_on.E_p_peak, lambda x: x >= (1 - ENERGY_TOLERANCE) * e_max):
+        whys.append(f"peak E_p {m_on.E_p_peak:.3f} J never reached E_max = {e_max:g} J: the pulls stored "
+                    "too little for the limit to act, nothing was limited")
+    if not _ok(m_on.held_energy_true, lambda x: x <= (1 + HELD_ENERGY_TOLERANCE) * e_max):
+        whys.append("the load was never held still beyond "
+                    f"{HELD_DEFLECTION} rad" if math.isnan(m_on.held_energy_true) else
+                    f"the spring the load feels while held stores {m_on.held_energy_true:.3f} J, above "
+                    f"E_max = {e_max:g} J (+{HELD_ENERGY_TOLERANCE:.0%})")
+    out.append(Claim(
+        "energy_limit", f"With modulation, the stored energy is limited to E_max = {e_max:g} J", not whys,
+        f"peak E_p {m_on.E_p_peak:.3f} J (eq. 16); energy of the spring the load really feels while "
+        f"held, 1/2 |tau q| from the rig's true state: {m_on.held_energy_true:.3f} J", "; ".join(whys)))
+
+    whys = []
+    rel = m_on.releases
+    if not rel:
+        whys.append("the scenario never releases the load")
+    elif all(r.above_true is None for r in rel):
+        whys.append(f"the true power never went above P_max = {p_max:g} W after a release: there was no "
+                    "excursion to converge from")
+    for r in rel:
+        for what, a in (("true", r.above_true), ("measured", r.above)):
+            if a is not None and not a < CONVERGENCE_WINDOW:
+                whys.append(f"after the release at {r.t:g} s the {what} power stays above P_max until "
+                            f"+{a:.3f} s (not under it within {CONVERGENCE_WINDOW:g} s)")
+    out.append(Claim(
+        "power_converges",
+        f"With modulation, the power is briefly above the limit P_max = {p_max:g} W just after release, "
+        f"then converges (back under it within {CONVERGENCE_WINDOW:g} s)", not whys,
+        "after the releases at " + "; ".join(_release_text(r) for r in rel) + " (true / measured)"
+        if rel else "no release", "; ".join(whys)))
+
+    ok = _ok(m_on.P_act_true_peak, lambda x: x < REDUCTION * m_off.P_act_true_peak)
+    out.append(Claim(
+        "power_reduction",
+        "With modulation, the peak power is a significant reduction over the unmodulated run "
+        f"(below {REDUCTION:.0%} of it)", ok,
+        f"{m_on.P_act_true_peak:.2f} W vs {m_off.P_act_true_peak:.2f} W (true)",
+        "" if ok else f"{m_on.P_act_true_peak:.2f} W is not below {REDUCTION:.0%} of "
+                      f"{m_off.P_act_true_peak:.2f} W"))
+    return out
 
 
-def write_report(out: Path, config: Config, results: dict[str, tuple[Case, RunResult, Metrics, list[Path]]],
-                 short: bool) -> Path:
+def failed(results: Sequence[Claim]) -> list[Claim]:
+    """The claims that do not hold."""
+    return [c for c in results if not c.holds]
+
+
+# -------------------------------------------------------------------------------- report
+
+
+@dataclass
+class RunReport:
+    """One run as the report needs it."""
+
+    case: Case
+    config: Config  # the run's own configuration (overrides applied)
+    scenario: Scenario
+    metrics: Metrics
+    log_path: Path
+    cycles: int
+    figures: list[Path]
+
+
+def _f(x: float, unit: str, digits: int = 3) -> str:
+    return "-" if not math.isfinite(x) else f"{x:.{digits}f} {unit}"
+
+
+def _notes_off(run: RunReport) -> list[str]:
+    m, c = run.metrics, run.config
+    notes = [
+        f"**Peak power without modulation ({run.case.key}):** sea-hil's {m.P_act_true_peak:.2f} W true "
+        f"({m.P_act_peak:.2f} W measured) against the paper's \"over {PAPER_P_OFF_BOUND} W\": the paper "
+        "gives only a lower bound (its Fig. 7 is not numeric data), so the two agree as far as the paper "
+        "allows a comparison."]
+    if m.releases:
+        r = max(m.releases, key=lambda x: x.P_true_peak)
+        M = c.rig.plant.load_inertia
+        K = c.controller.impedance.nominal_stiffness_ratio * c.rig.plant.spring_stiffness
+        D = 2 * M * c.controller.impedance.damping_ratio * math.sqrt(K / M)
+        q_paper = math.sqrt(2 * PAPER_E_OFF / K)
+        ratio = r.tau_at_peak / r.tau_ref_at_peak if r.tau_ref_at_peak else math.nan
+        ideal, ideal_paper = ideal_release_peak(K, D, M, r.q0), ideal_release_peak(K, D, M, q_paper)
+        notes[0] += (
+            f" What the peak is made of: the impedance itself, rendered ideally (K = {K:.4g} Nm/rad, "
+            f"D_bar = {D:.4g} Nm s/rad of eq. 18, on the load inertia M = {M:g} kg m^2) and released from "
+            f"the held q0 = {r.q0:.2f} rad, would give at most {ideal:.2f} W (from the paper's 0.7 J, "
+            f"q0 = {q_paper:.2f} rad: {ideal_paper:.2f} W).")
+        if ideal < r.P_true_peak:
+            notes[0] += (
+                f" The {r.P_true_peak - ideal:.2f} W more is the torque loop's release transient: at "
+                f"sea-hil's measured peak ({r.t_peak - r.t:.3f} s after the release at {r.t:g} s) the law "
+                f"asks for tau* q_dot = {r.P_law_at_peak:.2f} W while the spring torque is {ratio:.1f} "
+                "times tau*.")
+        if ideal_paper < PAPER_P_OFF_BOUND:
+            notes[0] += (
+                f" The paper's own bound is above that ideal {ideal_paper:.2f} W too, consistent with the "
+                "same transient on its rig.")
+    notes.append(
+        f"**Stored energy and torque ({run.case.key}):** {m.E_p_peak:.3f} J and {m.tau_peak:.3f} Nm "
+        "against the paper's approx. 0.7 J and 0.66 Nm. These agree by construction: the scenario's hand "
+        f"pulls the load to where the paper says it was (`{run.scenario.source}`), so they check the "
+        "stored energy of eq. (16) at that deflection, not a prediction.")
+    return notes
+
+
+def _notes_on(run: RunReport) -> list[str]:
+    m, c = run.metrics, run.config
+    p_max = c.controller.safety.power_max
+    notes = []
+    if m.releases:
+        r = max(m.releases, key=lambda x: x.P_true_peak)
+        ratio = r.tau_at_peak / r.tau_ref_at_peak if r.tau_ref_at_peak else math.nan
+        excess = r.P_peak - r.P_law_at_peak
+        notes.append(
+            f"**Peak power with modulation ({run.case.key}, torque law "
+            f"{c.controller.impedance.torque_law.value}):** sea-hil's {m.P_act_true_peak:.2f} W true "
+            f"({m.P_act_peak:.2f} W measured) against the paper's \"almost {PAPER_P_ON_PEAK} W\". It is the "
+            f"release transient of the torque loop: at the measured peak, {r.t_peak - r.t:.3f} s after the "
+            f"release at {r.t:g} s, the law of eq. (19) asks for tau* q_dot = {r.P_law_at_peak:.3f} W "
+            f"(P_max = {p_max:g} W), but the spring torque is tau = {r.tau_at_peak:.3f} Nm against "
+            f"tau* = {r.tau_ref_at_peak:.3f} Nm ({ratio:.1f} times it): (tau - tau*) q_dot = {excess:.3f} W "
+            "is what the torque loop fails to take out. tau* changes by up to "
+            f"{r.tau_ref_rate:.1f} Nm/s in the 0.1 s after that release, faster than the spring torque "
+            f"follows (torque-loop gains kp = {c.controller.torque_loop.kp:g}, kd = "
+            f"{c.controller.torque_loop.kd:g} s). The paper attributes its own excursion to the same "
+            "cause, \"insufficiently accurate torque tracking as the reference changes rapidly\"; how "
+            "much of the difference to its 0.6 W comes from a different torque loop cannot be told from "
+            "the paper.")
+        per = "; ".join(f"{x.t:g} s: {x.P_true_peak:.3f} W (K = {x.K_at_peak:.3f} Nm/rad)"
+                        for x in m.releases)
+        notes.append(
+            f"**Peak power per release ({run.case.key}):** {per}. The paper gives one peak for the whole "
+            "run; the larger pulls are released with a smaller K (eq. 17: 2 E_max / q^2) and peak lower.")
+    if math.isfinite(m.held_energy_true):
+        notes.append(
+            f"**Energy while held ({run.case.key}):** E_p of eq. (16) stays at {m.E_p_peak:.3f} J, but the "
+            f"spring the load really feels (1/2 |tau q| of the rig's true state, load still within "
+            f"{HELD_SPEED:g} rad/s) stores up to {m.held_energy_true:.3f} J, at {m.held_energy_true_t:.2f} s "
+            f"as the load comes to rest at the end of a pull, where the true spring torque is "
+            f"{m.held_torque_ratio:.3f} times tau* (the torque loop still settling); the median over the "
+            f"holds is {m.held_energy_true_median:.3f} J. The paper reports E_p only.")
+    return notes
+
+
+def _notes_measured(run: RunReport) -> str:
+    m, c = run.metrics, run.config
+    h = c.rig.period
+    nominal = velocity_delay(c.controller.estimator.velocity_cutoff, h)
+    resolution = 2 * math.pi / (c.rig.encoders.load_counts_per_rev * h)
+    dq = (m.peak_q_dot - m.peak_q_dot_true) / m.peak_q_dot_true if m.peak_q_dot_true else math.nan
+    dtau = (m.peak_tau - m.peak_tau_true) / m.peak_tau_true if m.peak_tau_true else math.nan
+    return (
+        f"**Measured vs true power ({run.case.key}):** peak {m.P_act_peak:.3f} W measured vs "
+        f"{m.P_act_true_peak:.3f} W true. At the true peak the measured load speed is "
+        f"{m.peak_q_dot:.2f} rad/s against {m.peak_q_dot_true:.2f} rad/s true ({dq:+.1%}), the measured "
+        f"spring torque is {dtau:+.1%} off: the difference is mostly the "
+        + ("velocity estimate" if abs(dq) > abs(dtau) else "torque estimate") + ". Fitted over the "
+        f"{LAG_WINDOW:g} s after each release, the measured q_dot lags the true one by "
+        f"{m.velocity_lag * 1e3:.2f} ms; the estimator's backward difference and "
+        f"{c.controller.estimator.velocity_cutoff:g} Hz low-pass give {nominal * 1e3:.2f} ms, and one load "
+        f"encoder count per period is {resolution:.2f} rad/s of speed (quantisation).")
+
+
+#: Notes on the differences from the paper, per paper experiment a case is compared with.
+NOTES: dict[str, Callable[[RunReport], list[str]]] = {"off": _notes_off, "on": _notes_on}
+
+
+def write_report(out: Path, runs: Sequence[RunReport], verdicts: Sequence[Claim], *, short: bool,
+                 overrides: Sequence[str], config_dir: Path) -> Path:
     """report.md next to the logs and figures."""
-    e_max = config.controller.safety.energy_max
-    p_max = config.controller.safety.power_max
+    command = "sea-hil experiment paper" + (" --short" if short else "") + "".join(
+        f" --set {o}" for o in overrides)
     lines = [
         "# sea-hil: the paper's Sec. IV experiment on the virtual rig",
         "",
-        f"Generated {datetime.now().isoformat(timespec='seconds')} by `sea-hil experiment paper"
-        f"{' --short' if short else ''}`. Rate {config.rig.control_rate:g} Hz, "
-        f"K_nominal = {config.controller.impedance.nominal_stiffness_ratio:g} k, "
-        f"zeta = {config.controller.impedance.damping_ratio:g}, E_max = {e_max} J, P_act_max = {p_max} W "
-        "(configs/controller.yaml). Every number below is computed from the MCAP logs.",
+        f"Reproduces Sec. IV (Figs. 6-10) of {CITATION} on sea-hil's virtual rig (the bench of the "
+        "paper's Table II, simulated). Every number below is computed from the MCAP logs of the runs.",
         "",
-        "| quantity | paper, off | sea-hil, off | paper, on | sea-hil, on |",
-        "|---|---|---|---|---|",
+        f"Generated {datetime.now().isoformat(timespec='seconds')} by `{command}`, configuration "
+        f"`{config_dir}`, overrides: "
+        + (", ".join(f"`{o}`" for o in overrides) if overrides else "none")
+        + ". The experiment sets `controller.safety.modulation` per run (and a variant's own settings, "
+        "listed in its column).",
+        "",
+        "## Terms",
+        "",
+        "- **E_p**: the virtual potential energy stored in the rendered impedance stiffness, "
+        "E_p = 1/2 K q^2 (eq. 16, q* = 0), in J; the modulation keeps it at or below E_max.",
+        "- **P_act**: the actuation power, P_act = tau q_dot, the power the spring torque tau delivers into "
+        "the load (positive: energy released into the load), in W; the modulation keeps it at or below "
+        "P_max. *True* is the virtual rig's ground truth (`/sim/truth`), *measured* what the controller "
+        "computes from the quantised encoders and its filtered velocity (`/safety/energy`).",
+        "- **Modulation**: eqs. (16)-(19): the stiffness K is lowered below K_nominal when 1/2 K q^2 would "
+        "exceed E_max (eq. 17), and the damping D raised above D_bar = 2 M zeta sqrt(K/M) (eq. 18) when the "
+        "power would exceed P_max (eq. 19). *Off*: the nominal K and D_bar throughout.",
+        "- **Category 0 stop** (IEC 60204-1): stopping by removing power at once; here the next AmpCommand "
+        "disables the amplifier (lost feedback or heartbeats, implausible encoders, amplifier faults).",
+        "- **Category 1 stop** (IEC 60204-1): a controlled stop with power available, then power removed; "
+        "here damping-only control (K = 0) for a while, then torque off (energy or power over its limit "
+        "for too long, loop overruns, active behaviour).",
+        "",
+        "## Runs and settings",
+        "",
     ]
-    m = {k: v[2] for k, v in results.items()}
-    rows = [
-        ("peak stored energy E_p", "E_p", lambda x: f"{x.E_p_peak:.3f} J"),
-        ("peak torque \\|tau\\|", "tau", lambda x: f"{x.tau_peak:.3f} Nm"),
-        ("peak actuation power after release (true)", "P_act", lambda x: f"{x.P_act_true_peak:.3f} W"),
-        ("peak actuation power after release (measured)", "P_act", lambda x: f"{x.P_act_peak:.3f} W"),
+    scen = [f"`{r.case.key}` from scenario `{r.scenario.name}` ({r.scenario.duration:g} s"
+            + (f", run for {r.metrics.duration:.1f} s with --short" if short else "")
+            + f"; releases at {', '.join(f'{t:g}' for t in release_times(r.scenario)) or 'none'} s)"
+            for r in runs]
+    lines += [
+        "The columns come from different runs of different scenarios, as in the paper (Figs. 6-7 without "
+        "modulation, Figs. 8-10 with it): " + "; ".join(scen) + ". A peak of a column is over all of its "
+        "run's releases.",
+        "",
+        "| setting | " + " | ".join(f"{r.case.key}: {case_title(r.case, r.config)}" for r in runs) + " |",
+        "|---" * (len(runs) + 1) + "|",
+    ]
+    table = [settings(r.config) for r in runs]
+    for label in table[0]:
+        lines.append(f"| {label} | " + " | ".join(s[label] for s in table) + " |")
+    lines += [
+        "| scenario | " + " | ".join(f"`{r.scenario.name}` ({r.scenario.duration:g} s)" for r in runs) + " |",
+        "| paper's figures | " + " | ".join(r.case.figures for r in runs) + " |",
+        "",
+        "## Results next to the paper",
+        "",
+        "| quantity | " + " | ".join(f"paper, {r.case.paper} | sea-hil, {r.case.key}" for r in runs) + " |",
+        "|---" * (2 * len(runs) + 1) + "|",
+    ]
+    rows: list[tuple[str, str | None, Callable[[Metrics], str]]] = [
+        ("peak stored energy E_p", "E_p", lambda x: _f(x.E_p_peak, "J")),
+        ("peak torque \\|tau\\|", "tau", lambda x: _f(x.tau_peak, "Nm")),
+        ("peak actuation power after release (true)", "P_act", lambda x: _f(x.P_act_true_peak, "W")),
+        ("peak actuation power after release (measured)", "P_act", lambda x: _f(x.P_act_peak, "W")),
+        ("time with E_p > E_max", None, lambda x: _f(x.time_above_E, "s")),
+        ("time with P_act > P_max (true / measured)", None,
+         lambda x: f"{_f(x.time_above_P_true, '')}/ {_f(x.time_above_P, 's')}"),
+        ("longest excursion above P_max (true / measured)", None,
+         lambda x: f"{_f(x.longest_P_excursion_true, '')}/ {_f(x.longest_P_excursion, 's')}"),
     ]
     for label, key, fmt in rows:
-        off, on = PAPER["off"][key], PAPER["on"][key]
-        lines.append(f"| {label} | {off} | {fmt(m['off'])} | {on} | {fmt(m['on'])} |")
-    lines += [
-        f"| time with E_p > E_max | - | {m['off'].time_above_E:.3f} s | - | {m['on'].time_above_E:.3f} s |",
-        f"| time with P_act > P_max (true / measured) | - | {m['off'].time_above_P_true:.3f} / "
-        f"{m['off'].time_above_P:.3f} s | - | {m['on'].time_above_P_true:.3f} / "
-        f"{m['on'].time_above_P:.3f} s |",
-        f"| longest excursion above P_max (true / measured) | - | {m['off'].longest_P_excursion_true:.3f} / "
-        f"{m['off'].longest_P_excursion:.3f} s | \"briefly\" | {m['on'].longest_P_excursion_true:.3f} / "
-        f"{m['on'].longest_P_excursion:.3f} s |",
-        "",
-        "True power is the virtual rig's ground truth (tau q_dot from the simulated state, `/sim/truth`); "
-        "measured power is what the controller sees from quantised encoders and filtered velocities "
-        "(`/safety/energy`).",
-        "",
-        "## The paper's claims",
-        "",
-    ]
-    for text, ok, numbers in claims(m["off"], m["on"], config):
-        lines.append(f"- **{'holds' if ok else 'does NOT hold'}**: {text} ({numbers}).")
-    lines += ["", "## Runs", ""]
-    for case, result, metrics, figures in results.values():
-        log = result.log_path.name if result.log_path else "-"
+        cells = []
+        for r in runs:
+            paper = PAPER[r.case.paper].get(key, "-") if key else "-"
+            if key is None and label.startswith("longest") and r.case.paper == "on":
+                paper = '"briefly"'
+            cells += [paper, fmt(r.metrics)]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    lines += ["", "After each release (until the hand takes the load again); \"back under P_max\" is when "
+              "the power is under the limit for good:", "",
+              "| run | release | peak P_act true / measured | back under P_max (true / measured) | "
+              "tau* q_dot at the peak | tau / tau* at the peak |",
+              "|---|---|---|---|---|---|"]
+    for r in runs:
+        for x in r.metrics.releases:
+            ratio = x.tau_at_peak / x.tau_ref_at_peak if x.tau_ref_at_peak else math.nan
+            lines.append(f"| {r.case.key} | {x.t:g} s | {x.P_true_peak:.3f} / {x.P_peak:.3f} W | "
+                         f"{_back(x.above_true)} / {_back(x.above)} | {x.P_law_at_peak:.3f} W | "
+                         f"{ratio:.2f} |")
+    lines += ["", "## The paper's claims", ""]
+    for c in verdicts:
+        verdict = "holds" if c.holds else "does NOT hold"
+        why = f" Why not: {c.why_not}." if c.why_not else ""
+        lines.append(f"- **{verdict}**: {c.text} ({c.numbers}).{why}")
+    lines += ["", "## Differences from the paper", ""]
+    for r in runs:
+        lines += [f"- {n}" for n in NOTES.get(r.case.paper, lambda _r: [])(r)]
+        lines.append(f"- {_notes_measured(r)}")
+    lines += ["", "## Figures", ""]
+    for r in runs:
+        m = r.metrics
         lines += [
-            f"### {case.title} ({case.figures})",
+            f"### {r.case.key}: {case_title(r.case, r.config)} (the paper's {r.case.figures})",
             "",
-            f"Scenario `{case.scenario}`, log `{log}`, {result.summary.cycles} cycles, "
-            f"ended {metrics.final_state} ({metrics.final_reason}).",
+            f"Scenario `{r.scenario.name}`, log `{r.log_path.name}`, {r.cycles} cycles, "
+            f"ended {m.final_state} ({m.final_reason}).",
             "",
         ]
-        lines += [f"![{f.stem}]({f.relative_to(out).as_posix()})" for f in figures]
+        lines += [f"![{f.stem}]({f.relative_to(out).as_posix()})" for f in r.figures]
         lines.append("")
     lines += [
         "## Open the logs in Foxglove",
