@@ -5,13 +5,19 @@
   and the virtual rig's true P_act from ``/sim/truth`` when present;
 * ``<run>_impedance.png`` (Fig. 10): K and D with K_nominal and D_bar.
 
-The title says whether modulation was on or off; supervisor transitions are marked in every
-figure.  :func:`plot_log` is the API for the experiment report.
+The title says whether modulation was on or off.  Legends sit beside the axes, never over the
+data.  The supervisor's transitions are marked in every axis and named above the top one; a stop
+(any reason but the end of the run) is a red line in every axis, named with its stop category and
+reason above the top axis, with the supervisor's full reason text under the figure.
+:func:`figures` builds the figures (matplotlib objects, for tests and embedding);
+:func:`plot_log` writes them, and is the API of the experiment report.
 """
 
 from __future__ import annotations
 
 import math
+import textwrap
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +26,50 @@ import numpy as np
 from sea_hil.errors import LogError
 from sea_hil.log.contract import PART_SUFFIX, RUN_METADATA
 from sea_hil.log.reader import LOG_TIME, Log
+
+#: Reasons that end a run without a stop (the supervisor's NORMAL_REASONS but the operator stop,
+#: which is a stop of a category too).
+END_REASONS = frozenset({"END_OF_RUN"})
+STOP_STATES = frozenset({"STOPPING", "SAFE"})
+STOP_COLOR = "#d62728"
+TRANSITION_COLOR = "0.45"
+LABEL_GAP_PT = 3.0  # gap between the top axis and the first row of state labels, pt
+LABEL_ROW_PT = 11.0  # height of a row of state labels, pt
+
+
+@dataclass(frozen=True)
+class Transition:
+    """A change of the supervisor's state, at ``t`` s from the start of the log."""
+
+    t: float
+    state: str
+    reason: str
+    reason_text: str
+    stop_category: int | None
+    ends_stop: bool = False  # SAFE after STOPPING: the end of a category 1 stop (torque off)
+
+    @property
+    def is_stop(self) -> bool:
+        """The start of a stop: into STOPPING or SAFE for any reason but the end of the run."""
+        return self.state in STOP_STATES and self.reason not in END_REASONS and not self.ends_stop
+
+    @property
+    def label(self) -> str:
+        """The short label above the top axis."""
+        if self.ends_stop:
+            return f"{self.state}: torque off"
+        if self.is_stop:
+            cat = "" if self.stop_category is None else f"cat. {self.stop_category} "
+            return f"{self.state}: {cat}stop, {self.reason}"
+        if self.state in STOP_STATES:
+            return f"{self.state}: {self.reason_text or self.reason}"
+        return self.state
+
+    @property
+    def note(self) -> str:
+        """The full sentence under the figure (stops only)."""
+        cat = "" if self.stop_category is None else f", category {self.stop_category}"
+        return f"Stop at {self.t:.3f} s ({self.state}{cat}, {self.reason}): {self.reason_text}"
 
 
 def _stem(path: Path) -> str:
@@ -54,7 +104,7 @@ def _limit(log: Log, energy: dict[str, np.ndarray], field: str, meta_key: str) -
     return None
 
 
-def _modulation(log: Log, impedance: dict[str, np.ndarray]) -> str:
+def _modulation(log: Log) -> str:
     meta = log.metadata.get(RUN_METADATA, {})
     if "modulation" in meta:
         return f"modulation {meta['modulation']}"
@@ -64,119 +114,182 @@ def _modulation(log: Log, impedance: dict[str, np.ndarray]) -> str:
     return ""
 
 
-def _transitions(log: Log, t0: int) -> list[tuple[float, str]]:
-    out, last = [], None
+def transitions(log: Log, t0: int) -> list[Transition]:
+    """The supervisor's state changes, t in s from ``t0`` (ns)."""
+    out: list[Transition] = []
+    last = None
     for r in log.messages("/safety/supervisor"):
         if r.get("state") != last:
+            ends = last == "STOPPING" and r.get("state") == "SAFE"
             last = r.get("state")
-            out.append(((r[LOG_TIME] - t0) / 1e9, str(last)))
+            cat = r.get("stop_category")
+            out.append(Transition((r[LOG_TIME] - t0) / 1e9, str(last), str(r.get("reason") or ""),
+                                  str(r.get("reason_text") or ""), None if cat is None else int(cat), ends))
     return out
 
 
-def _finish(axes: list[Any], transitions: list[tuple[float, str]]) -> None:
-    """Grid, legend and the supervisor's transitions on every axis of a figure."""
+def _legend(ax: Any) -> None:
+    """The legend beside the axes (right), so it never covers the data."""
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8)
+
+
+def _lines(axes: list[Any], trans: list[Transition]) -> None:
+    """A line per transition in every axis: stops solid red (in the legend), the others dotted grey."""
+    stops = [tr for tr in trans if tr.is_stop]
     for ax in axes:
-        ax.grid(True, alpha=0.3)
-        if ax.lines:
-            ax.legend(loc="upper right", fontsize=8)
-    _mark(axes, transitions)
+        for tr in trans:
+            if tr.is_stop:
+                ax.axvline(tr.t, color=STOP_COLOR, lw=1.8, zorder=5,
+                           label=f"stop ({tr.reason})" if tr is stops[0] else None)
+            elif tr.ends_stop:
+                ax.axvline(tr.t, color=STOP_COLOR, lw=1.2, ls="--", zorder=5)
+            else:
+                ax.axvline(tr.t, color=TRANSITION_COLOR, lw=0.8, ls=":", zorder=1)
 
 
-def _mark(axes: list[Any], transitions: list[tuple[float, str]]) -> None:
-    for ax in axes:
-        for t, _state in transitions:
-            ax.axvline(t, color="0.6", lw=0.8, ls=":")
-    if axes and transitions:
-        top = axes[0]
-        lo, hi = top.get_xlim()
-        last = -math.inf
-        for t, state in transitions:
-            if t - last < 0.02 * (hi - lo):  # labels would overlap: keep the first
-                continue
-            last = t
-            top.annotate(state, (t, 1.0), xycoords=("data", "axes fraction"), fontsize=7,
-                         rotation=90, va="top", ha="right", color="0.4")
+def _labels(fig: Any, axes: list[Any], trans: list[Transition]) -> None:
+    """The transitions named above the top axis (in rows where they would overlap); stops in red
+    with their category and reason, and the reason text under the bottom axis."""
+    if not axes or not trans:
+        return
+    top = axes[0]
+    labels = []
+    for tr in trans:
+        stop = tr.is_stop or tr.ends_stop
+        labels.append(top.annotate(
+            tr.label, (tr.t, 1.0), xycoords=("data", "axes fraction"), xytext=(0.0, LABEL_GAP_PT),
+            textcoords="offset points", fontsize=7.5 if stop else 7, ha="left", va="bottom",
+            color=STOP_COLOR if stop else TRANSITION_COLOR, fontweight="bold" if stop else "normal",
+            annotation_clip=False, gid="sea-hil-stop" if tr.is_stop else "sea-hil-transition"))
+    notes = []
+    for i, tr in enumerate(trans):
+        if tr.is_stop:
+            nxt = trans[i + 1] if i + 1 < len(trans) else None
+            end = f"; torque off ({nxt.state}) at {nxt.t:.3f} s" if nxt is not None and nxt.ends_stop else ""
+            notes.append(textwrap.fill(tr.note + end, 150))
+    if notes:
+        note = "\n".join(notes)
+        axes[-1].annotate(note, (0.0, 0.0), xycoords=("axes fraction", axes[-1].xaxis.label),
+                          xytext=(0.0, -4.0), textcoords="offset points", fontsize=8, color=STOP_COLOR,
+                          ha="left", va="top", annotation_clip=False, gid="sea-hil-stop-note")
+    _arrange(fig, top, labels)
 
 
-def _plot(ax: Any, t: np.ndarray, arr: dict[str, np.ndarray], key: str, label: str, **kw: Any) -> bool:
-    if key in arr and len(t) and np.isfinite(arr[key]).any():
-        ax.plot(t, arr[key], label=label, lw=kw.pop("lw", 1.2), **kw)
-        return True
-    return False
+def _arrange(fig: Any, top: Any, labels: list[Any]) -> None:
+    """Keep the state labels inside the figure and apart: right-align those that would run past
+    the axis, put a label that would overlap an earlier one into the next row up."""
+    renderer = fig.canvas.get_renderer()
+    fig.draw_without_rendering()
+    right = top.get_window_extent(renderer).x1
+    for a in labels:
+        if a.get_window_extent(renderer).x1 > right:
+            a.set_ha("right")
+    placed: list[tuple[int, Any]] = []
+    for a in labels:
+        row = 0
+        while True:
+            a.set_position((0.0, LABEL_GAP_PT + row * LABEL_ROW_PT))
+            box = a.get_window_extent(renderer)
+            if not any(r == row and box.overlaps(b) for r, b in placed):
+                break
+            row += 1
+        placed.append((row, box))
 
 
-def plot_log(path: Path | str, out_dir: Path | str) -> list[Path]:
-    """Write the figures of one log into ``out_dir``; returns the PNG paths written."""
+def figures(path: Path | str) -> list[tuple[str, Any]]:
+    """The figures of one log as (name, matplotlib Figure); the caller closes them."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    path, out_dir = Path(path), Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    path = Path(path)
     log = Log(path)
     rng = log.time_range()
     if rng is None:
         raise LogError(f"{path}: no messages to plot")
     t0 = rng[0]
-    stem = _stem(path)
     ts, st = _series(log, "/sea/state", t0)
     te, en = _series(log, "/safety/energy", t0)
     ti, imp = _series(log, "/safety/impedance", t0)
     tt, truth = _series(log, "/sim/truth", t0)
-    trans = _transitions(log, t0)
-    mod = _modulation(log, imp)
-    title = f"{stem}" + (f" ({mod})" if mod else "")
-    written: list[Path] = []
+    trans = transitions(log, t0)
+    mod = _modulation(log)
+    title = _stem(path) + (f" ({mod})" if mod else "")
+    out: list[tuple[str, Any]] = []
 
-    def save(fig: Any, name: str) -> None:
+    def plot(ax: Any, t: np.ndarray, arr: dict[str, np.ndarray], key: str, label: str, **kw: Any) -> None:
+        if key in arr and len(t) and np.isfinite(arr[key]).any():
+            ax.plot(t, arr[key], label=label, lw=kw.pop("lw", 1.2), **kw)
+
+    def new() -> tuple[Any, Any, Any]:
+        fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(10, 6.5), layout="constrained")
+        return fig, a1, a2
+
+    def finish(name: str, fig: Any, axes: list[Any]) -> None:
         fig.suptitle(title, fontsize=10)
-        fig.tight_layout()
-        p = out_dir / f"{stem}_{name}.png"
-        fig.savefig(p, dpi=120)
-        plt.close(fig)
-        written.append(p)
+        for ax in axes:
+            ax.grid(True, alpha=0.3)
+        _lines(axes, trans)
+        for ax in axes:
+            _legend(ax)
+        _labels(fig, axes, trans)
+        out.append((name, fig))
 
     # positions and torques (Figs. 6, 8)
-    fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
-    _plot(a1, ts, st, "q", "q (load)")
-    _plot(a1, ts, st, "theta", "θ (motor)")
-    _plot(a1, ts, st, "q_ref", "q* (reference)", ls="--")
+    fig, a1, a2 = new()
+    plot(a1, ts, st, "q", "q (load)")
+    plot(a1, ts, st, "theta", "θ (motor)")
+    plot(a1, ts, st, "q_ref", "q* (reference)", ls="--")
     a1.set_ylabel("position [rad]")
-    _plot(a2, ts, st, "tau", "τ")
-    _plot(a2, ts, st, "tau_ref", "τ* (reference)", ls="--")
-    _plot(a2, tt, truth, "tau_ext", "τ_ext (true)", lw=0.8, alpha=0.7)
+    plot(a2, ts, st, "tau", "τ")
+    plot(a2, ts, st, "tau_ref", "τ* (reference)", ls="--")
+    plot(a2, tt, truth, "tau_ext", "τ_ext (true)", lw=0.8, alpha=0.7)
     a2.set_ylabel("torque [Nm]")
     a2.set_xlabel("time [s]")
-    _finish([a1, a2], trans)
-    save(fig, "positions_torques")
+    finish("positions_torques", fig, [a1, a2])
 
     # energy and power (Figs. 7, 9)
     e_max = _limit(log, en, "energy_max", "energy_max_J")
     p_max = _limit(log, en, "power_max", "power_max_W")
-    fig, (b1, b2) = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
-    _plot(b1, te, en, "E_p", "E_p")
+    fig, b1, b2 = new()
+    plot(b1, te, en, "E_p", "E_p")
     if e_max is not None:
         b1.axhline(e_max, color="r", ls="--", lw=1.0, label=f"E_max = {e_max:g} J")
     b1.set_ylabel("energy [J]")
-    _plot(b2, te, en, "P_act", "P_act")
-    _plot(b2, tt, truth, "P_act", "P_act (true, /sim/truth)", lw=0.8, alpha=0.8)
+    plot(b2, te, en, "P_act", "P_act")
+    plot(b2, tt, truth, "P_act", "P_act (true, /sim/truth)", lw=0.8, alpha=0.8)
     if p_max is not None:
         b2.axhline(p_max, color="r", ls="--", lw=1.0, label=f"P_max = {p_max:g} W")
     b2.set_ylabel("power [W]")
     b2.set_xlabel("time [s]")
-    _finish([b1, b2], trans)
-    save(fig, "energy_power")
+    finish("energy_power", fig, [b1, b2])
 
     # impedance parameters (Fig. 10)
-    fig, (c1, c2) = plt.subplots(2, 1, sharex=True, figsize=(8, 6))
-    _plot(c1, ti, imp, "K", "K")
-    _plot(c1, ti, imp, "K_nominal", "K nominal", ls="--")
+    fig, c1, c2 = new()
+    plot(c1, ti, imp, "K", "K")
+    plot(c1, ti, imp, "K_nominal", "K nominal", ls="--")
     c1.set_ylabel("stiffness [Nm/rad]")
-    _plot(c2, ti, imp, "D", "D")
-    _plot(c2, ti, imp, "D_bar", "D̄", ls="--")
+    plot(c2, ti, imp, "D", "D")
+    plot(c2, ti, imp, "D_bar", "D̄", ls="--")
     c2.set_ylabel("damping [Nm s/rad]")
     c2.set_xlabel("time [s]")
-    _finish([c1, c2], trans)
-    save(fig, "impedance")
+    finish("impedance", fig, [c1, c2])
+    return out
+
+
+def plot_log(path: Path | str, out_dir: Path | str) -> list[Path]:
+    """Write the figures of one log into ``out_dir``; returns the PNG paths written."""
+    import matplotlib.pyplot as plt
+
+    path, out_dir = Path(path), Path(out_dir)
+    figs = figures(path)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    for name, fig in figs:
+        p = out_dir / f"{_stem(path)}_{name}.png"
+        fig.savefig(p, dpi=120)
+        plt.close(fig)
+        written.append(p)
     return written
