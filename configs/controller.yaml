@@ -23,6 +23,8 @@ monitor:
   tolerance: 5.0e-3            # J: quantisation of the balance at rest (1 count of each encoder)
   relative_tolerance: 0.05     # + 5 % of the energy exchanged in the window (current-loop lag)
                                # + |torque step| x |flywheel speed| x rig.bus.timing_uncertainty per period
+                               # + what a change of the measured Sync round trip can make of the
+                               #   work and the storage (docs/controller.md, "Timing terms")
 stability_decay_rate: 1.5      # 1/s: every closed-loop mode decays at least this fast (time constant
                                # <= 0.67 s), at every operating point, the modulation's extremes
                                # included: spectral radius < exp(-1.5 h) = 0.9925 at 200 Hz, 0.9985 at 1 kHz

@@ -37,6 +37,10 @@ class Sample:
     #: (0 with the lockstep virtual rig; the bus and compute latency on a real rig). The monitor
     #: accounts the period just ended with the command before it for that long.
     latency: float = 0.0
+    #: s from the Sync to its feedback's arrival: the nodes sampled somewhere in between.  Its
+    #: change from one sample to the next bounds how far the true sampling moments moved against
+    #: ``t`` (0 in lockstep); the energy monitor allows for it.
+    round_trip: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -150,7 +154,7 @@ class SafetyController:
         applied = self._tau_m_applied + self._old_share(sample.latency) * (
             self._tau_m_before - self._tau_m_applied)
         behaviour = self.monitor.update(theta, q, tau, applied, sample.valid, dt,
-                                        self._tau_m_applied - self._tau_m_before)
+                                        self._tau_m_applied - self._tau_m_before, sample.round_trip)
         self._tau_m_before, self._tau_m_applied = self._tau_m_applied, tau_m
         mon = self.monitor
         return ControlOutput(

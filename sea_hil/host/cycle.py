@@ -83,7 +83,8 @@ class ControlCycle:
         else:
             motor, load = self.motor.value, self.load.value
         sample = Sample(t=t, motor_counts=motor, load_counts=load, valid=fb is not None,
-                        reference=self.reference(t), latency=latency)
+                        reference=self.reference(t), latency=latency,
+                        round_trip=exchange.round_trip if fb is not None else 0.0)
         output = self.controller.step(sample, stop=decision.dissipative_stop)
         rejected_delta = 0
         if st is not None:

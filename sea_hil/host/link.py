@@ -53,6 +53,8 @@ class Exchange:
     feedback: EncoderFeedback | None
     status: AmpStatus | None
     arrival: float  # s from ``since`` to the feedback's arrival; NaN when it did not arrive
+    #: s from the Sync going out to its feedback's arrival (the round trip); NaN when missing
+    round_trip: float = math.nan
 
 
 class RigLink:
@@ -217,17 +219,18 @@ class RigLink:
         t_sync = self.clock.now()
         feedback: EncoderFeedback | None = None
         status: AmpStatus | None = None
-        arrival = math.nan
+        arrival = round_trip = math.nan
         while feedback is None or status is None:
             r = self.receive_until(deadline, self.answers_this_sync)
             if r is None:
                 break
             if isinstance(r.payload, EncoderFeedback):
                 feedback = r.payload
-                arrival = self.clock.now() - since
+                now = self.clock.now()
+                arrival, round_trip = now - since, now - t_sync
             elif isinstance(r.payload, AmpStatus):
                 status = r.payload
-        return Exchange(self.cycle, t_sync, feedback, status, arrival)
+        return Exchange(self.cycle, t_sync, feedback, status, arrival, round_trip)
 
     # -- the bus itself
 

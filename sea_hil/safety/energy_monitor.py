@@ -16,9 +16,14 @@ Classifier (eq. 2) over a sliding window of ``monitor.window`` seconds, toleranc
 the energy that passed through both ports in the window: the work sums are exact for the
 zero-order-held torque but the current loop's lag and the encoders' quantisation make an error
 that grows with the energy exchanged (about 2 % of it on this rig in a hard braking transient),
-plus, per period, ``|torque step| |theta_dot| rig.bus.timing_uncertainty``: the work of a
-command step is off by that much when the moment it took effect is known only that well (a real
-bus, a remote transport).
+plus two timing terms.  Let ``m = |r[n] - r[n-1]|``, where ``r`` is the measured round trip from
+a Sync to its feedback: the nodes sample somewhere inside it, so its change between two samples
+bounds how far the true sampling moments moved against the Sync times (a rig delayed by a
+scheduling hiccup samples late; 0 in lockstep).  Per period the work of a command step is off by
+up to ``|torque step| |theta_dot| (rig.bus.timing_uncertainty + m)`` (the moment it took effect is
+known only that well), and the storage of the slots at the window's two ends by up to
+``B theta_dot^2 m / span`` (the velocity is a difference quotient over ``span``): timing jitter,
+not active behaviour.
 The balance ``b = V(t1) - V(t0) - int (P_con - P_act) dt`` uses a
 storage consistent with the work increments: V at the period midpoints (velocity
 ``(theta[n] - theta[n-1]) / h``, mean deflection), and the work sum shifted by half a period at
@@ -56,8 +61,8 @@ class EnergyMonitor:
 
     __slots__ = (
         "B", "E_act", "E_con", "_absorbed", "_count", "_err", "_exchanged", "_gap", "_h", "_head", "_n",
-        "_q", "_released", "_ring_act", "_ring_err", "_ring_s", "_ring_v", "_started", "_sum_s", "_tau",
-        "_tau_m_sum", "_theta", "k", "rel_tol", "timing", "tol",
+        "_q", "_released", "_ring_act", "_ring_err", "_ring_s", "_ring_v", "_ring_verr", "_round_trip",
+        "_started", "_sum_s", "_tau", "_tau_m_sum", "_theta", "k", "rel_tol", "timing", "tol",
     )
 
     def __init__(self, rig: RigConfig, monitor: MonitorConfig) -> None:
@@ -72,7 +77,8 @@ class EnergyMonitor:
         self._ring_v = [0.0] * size  # midpoint storage per period
         self._ring_s = [0.0] * size  # supplied energy dE_con - dE_act per period
         self._ring_act = [0.0] * size  # dE_act per period
-        self._ring_err = [0.0] * size  # timing-uncertainty error bound per period
+        self._ring_err = [0.0] * size  # timing-uncertainty error bound of the work per period
+        self._ring_verr = [0.0] * size  # timing-uncertainty error bound of the storage per slot
         self.reset()
 
     def reset(self) -> None:
@@ -80,23 +86,25 @@ class EnergyMonitor:
         self.E_act = self.E_con = 0.0
         self._started = False
         self._theta = self._q = self._tau = 0.0
+        self._round_trip = 0.0
         self._gap = 0
         self._tau_m_sum = 0.0
         self._head = 0
         self._count = 0
         self._sum_s = self._released = self._absorbed = self._exchanged = self._err = 0.0
-        for ring in (self._ring_v, self._ring_s, self._ring_act, self._ring_err):
+        for ring in (self._ring_v, self._ring_s, self._ring_act, self._ring_err, self._ring_verr):
             for i in range(len(ring)):
                 ring[i] = 0.0
 
     def update(self, theta: float, q: float, tau: float, tau_m_applied: float, valid: bool,
-               dt: float | None = None, torque_step: float = 0.0) -> str:
+               dt: float | None = None, torque_step: float = 0.0, round_trip: float = 0.0) -> str:
         """Account one period; ``tau_m_applied`` (Nm) acted during it.  Returns the behaviour.
 
         Invalid (bridged) cycles are not accounted; the next valid sample closes the gap with the
         mean applied torque over it.  ``dt`` (s): time since the previous valid sample (default:
         the periods elapsed times the control period).  ``torque_step`` (Nm): the change of the
-        command that took effect during the period.
+        command that took effect during the period.  ``round_trip`` (s): Sync to feedback of this
+        sample, as measured (0 = exactly known sampling moments).
         """
         self._tau_m_sum += tau_m_applied
         self._gap += 1
@@ -105,6 +113,7 @@ class EnergyMonitor:
         if not self._started:
             self._started = True
             self._theta, self._q, self._tau = theta, q, tau
+            self._round_trip = round_trip
             self._gap = 0
             self._tau_m_sum = 0.0
             return PASSIVE
@@ -116,16 +125,19 @@ class EnergyMonitor:
         span = dt if dt is not None and dt > 0.0 else periods * self._h
         v_mid = d_theta / span
         defl_mid = 0.5 * (tau + self._tau) / self.k
+        moved = abs(round_trip - self._round_trip)  # s the sampling moments may have moved
+        timing = self.timing + moved  # s, see the module docstring
         self._theta, self._q, self._tau = theta, q, tau
+        self._round_trip = round_trip
         self._gap = 0
         self._tau_m_sum = 0.0
         self.E_con += d_con
         self.E_act += d_act
         self._push(storage(self.B, self.k, v_mid, defl_mid), d_con - d_act, d_act,
-                   abs(torque_step * v_mid) * self.timing)
+                   abs(torque_step * v_mid) * timing, self.B * v_mid * v_mid * moved / span)
         return self._classify()
 
-    def _push(self, v: float, s: float, d_act: float, err: float) -> None:
+    def _push(self, v: float, s: float, d_act: float, err: float, v_err: float) -> None:
         size = self._n + 1
         head = self._head
         if self._count == size:  # drop the oldest slot
@@ -142,6 +154,7 @@ class EnergyMonitor:
         self._ring_s[head] = s
         self._ring_act[head] = d_act
         self._ring_err[head] = err
+        self._ring_verr[head] = v_err
         self._err += err
         self._sum_s += s
         self._released += d_act if d_act > 0.0 else 0.0
@@ -162,8 +175,16 @@ class EnergyMonitor:
         supplied = self._sum_s - 0.5 * (self._ring_s[oldest] + self._ring_s[newest])
         return self._ring_v[newest] - self._ring_v[oldest] - supplied
 
+    def _storage_error(self) -> float:
+        """Timing error bound of the two end storages the balance uses (J)."""
+        count = self._count
+        if count < 2:
+            return 0.0
+        size = self._n + 1
+        return self._ring_verr[(self._head - 1) % size] + self._ring_verr[(self._head - count) % size]
+
     def _classify(self) -> str:
-        tol = self.tol + self.rel_tol * self._exchanged + self._err
+        tol = self.tol + self.rel_tol * self._exchanged + self._err + self._storage_error()
         b = self.balance()
         if b > tol and 4 * self._count >= self._n:  # judge only on a quarter window or more
             return ACTIVE
