@@ -23,7 +23,7 @@ from sea_hil.config.model import Config
 from sea_hil.config.scenario import Scenario
 from sea_hil.control.reference import ReferenceTrajectory
 from sea_hil.errors import BringupError
-from sea_hil.host.bus import open_bus
+from sea_hil.host.bus import BusSpec
 from sea_hil.host.clock import LockstepClock, RealTimeClock, RealtimeSettings
 from sea_hil.host.driver import Driver
 from sea_hil.host.lockstep import InProcessChannel, LockstepBus
@@ -41,7 +41,7 @@ class RunOptions:
 
     duration: float | None = None  # s (simulated in lockstep); None = scenario duration
     lockstep: bool = True
-    bus: tuple[str, str] | None = None  # (interface, channel) of an external rig; None = in-process rig
+    bus: BusSpec | None = None  # the bus of an external rig; None = the in-process virtual rig
     log_path: Path | None = None  # .mcap; None = no log
     realtime: RealtimeSettings = field(default_factory=RealtimeSettings)
     stop: StopRequest | None = None  # operator stop requests (e.g. from stop_on_signals)
@@ -131,8 +131,8 @@ def run_session(config: Config, scenario: Scenario, options: RunOptions) -> RunR
             rig_bus = can.Bus(interface=interface, channel=private)
     else:
         assert options.bus is not None
-        interface, channel = options.bus
-        host_bus = open_bus(interface, channel, config.rig.bus.bitrate)
+        interface, channel = options.bus.interface, options.bus.channel
+        host_bus = options.bus.open(config.rig.bus.bitrate)
         rig_bus = None
     clock: LockstepClock | RealTimeClock
     if lockstep:

@@ -72,6 +72,22 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
+def free_udp_port() -> int:
+    """A UDP port free right now.  A udp_multicast bus of its own needs one: on Linux every group
+    joined on a port reaches every socket bound to that port, whatever group it joined."""
+    with socket.socket(socket.AF_INET6, socket.SOCK_DGRAM) as s:
+        s.bind(("::", 0))
+        return int(s.getsockname()[1])
+
+
+def dev_bus() -> tuple[list[str], dict[str, object]]:
+    """A private development bus: (``sea-hil`` arguments, ``can.Bus`` keyword arguments)."""
+    port = free_udp_port()
+    group = "ff11::5ea"
+    return (["--bus", f"udp_multicast:{group}", "--bus-option", f"port={port}"],
+            {"interface": "udp_multicast", "channel": group, "port": port})
+
+
 def sea_hil_command(*args: str) -> list[str]:
     """``sea-hil ARGS`` with the console script of this interpreter's environment."""
     script = Path(sys.executable).with_name("sea-hil")
@@ -253,6 +269,29 @@ class Observer:
         self.bus.send(msg)
         return msg
 
+    def probe_status(self, attempts: int = 20) -> tuple[AmpStatus | None, int]:
+        """The amplifier's answer to the observer's own Sync, and how many Syncs that took.
+
+        The observer has its own alive counter: its first Sync may be rejected as repeated or
+        out of sequence against the last host's counter; the next ones resync.
+        """
+        for i in range(attempts):
+            cycle = 0x00AB_0000 + i
+            start = len(self.snapshot())  # only answers to this Sync count, not older statuses
+            self.send(Sync(cycle))
+
+            def answer(fs: list[Seen], echo=cycle & 0xFF, start=start) -> Seen | None:
+                for f in fs[start:]:
+                    if isinstance(f.payload, AmpStatus) and f.payload.sync_echo == echo:
+                        return f
+                return None
+
+            got = self.wait_for(answer, 0.1)
+            if got is not None:
+                assert isinstance(got.payload, AmpStatus)
+                return got.payload, i + 1
+        return None, attempts
+
     def close(self) -> None:
         self._stop.set()
         self._thread.join(timeout=2.0)
@@ -367,27 +406,7 @@ class CrossProcess:
         last_command = [f for f in commands if f.timestamp <= emergency.timestamp][-1]
         assert last_command.payload.enable, "the killed driver's last command must still have enabled torque"
 
-        # Probe: the observer's own Syncs (own alive counter: the first may be rejected as
-        # repeated / out of sequence against the dead driver's counter, the next ones resync).
-        probe: AmpStatus | None = None
-        sent = 0
-        for i in range(20):
-            cycle = 0x00AB_0000 + i
-            start = len(observer.snapshot())  # only answers to this Sync count, not older statuses
-            observer.send(Sync(cycle))
-            sent += 1
-
-            def answer(fs: list[Seen], echo=cycle & 0xFF, start=start) -> Seen | None:
-                for f in fs[start:]:
-                    if isinstance(f.payload, AmpStatus) and f.payload.sync_echo == echo:
-                        return f
-                return None
-
-            got = observer.wait_for(answer, 0.1)
-            if got is not None:
-                assert isinstance(got.payload, AmpStatus)
-                probe = got.payload
-                break
+        probe, sent = observer.probe_status()
         assert probe is not None, f"the amplifier did not answer {sent} Syncs of the observer"
         return KillOutcome(enabled, last_command, emergency, probe, sent)
 

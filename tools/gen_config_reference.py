@@ -13,7 +13,7 @@ import sys
 import typing
 from pathlib import Path
 
-from sea_hil.config.loading import load_config
+from sea_hil.config.loading import list_profiles, load_config, profile_overrides, profile_path
 from sea_hil.config.model import ControllerConfig, RigConfig, SupervisorConfig
 from sea_hil.config.schema import _range_text, to_mapping
 from sea_hil.resources import CONFIG_DIR
@@ -71,6 +71,16 @@ def render() -> str:
             "|---|---|---|---|---|---|---|",
             *_rows(cls, config[name], name), "",
         ]
+    parts += ["## Profiles", "",
+              "A profile (`configs/profiles/NAME.yaml`) is a partial tree of the files above, applied with "
+              "`--profile NAME` before any `--set` (which wins). Its file says why each value differs "
+              "from the shipped one.", "",
+              "| profile | what it is for | settings |", "|---|---|---|"]
+    for name in list_profiles(CONFIG_DIR):
+        first = profile_path(name, CONFIG_DIR).read_text(encoding="utf-8").splitlines()[0].lstrip("# ")
+        settings = "<br>".join(f"`{o}`" for o in profile_overrides(name, CONFIG_DIR))
+        parts.append(f"| `{name}` | {first} | {settings} |")
+    parts.append("")
     return "\n".join(parts)
 
 

@@ -38,7 +38,8 @@ EXIT_OK = 0  #: normal end (or a stop by a fault the scenario injects on purpose
 EXIT_SAFETY_STOP = 1  #: the supervisor stopped the run (or a check failed: inspect, experiment)
 EXIT_USAGE = 2  #: bad command line, config, scenario or log file
 EXIT_BRINGUP = 3  #: the rig or the bus could not be brought up
-EXIT_INTERRUPTED = 130  #: interrupted before a run started
+EXIT_INTERRUPTED = 130  #: interrupted before a run started (a run stopped by a signal: 128 + signal)
+EXIT_BROKEN_PIPE = 141  #: stdout closed by its reader (128 + SIGPIPE, as a shell tool killed by it)
 
 #: error kind -> (exit code, what the one-line message calls it)
 EXIT_CODES: dict[type[SeaHilError], tuple[int, str]] = {
@@ -84,6 +85,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     module.configure_parser(parser)
     args = parser.parse_args(rest)
     try:
+        if getattr(args, "profiles", None):
+            from sea_hil.cli.common import expand_profiles
+
+            expand_profiles(args)
         return int(module.run(args) or 0)
     except SeaHilError as exc:
         if args.debug:
@@ -94,6 +99,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"sea-hil {name}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except BrokenPipeError:  # the reader of stdout went away (`| head`): stop quietly
+        from sea_hil.cli.terminal import silence_stdout
+
+        silence_stdout()
+        return EXIT_BROKEN_PIPE
 
 
 if __name__ == "__main__":

@@ -4,22 +4,41 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
-from sea_hil.config.loading import load_config
+import yaml
+
+from sea_hil.config.loading import load_config, profile_overrides
 from sea_hil.config.model import Config
 from sea_hil.errors import ConfigError
+from sea_hil.host.bus import BusSpec
 from sea_hil.log.live import LiveSettings, parse_endpoint
 from sea_hil.resources import CONFIG_DIR
 
 
 def add_config_args(parser: argparse.ArgumentParser) -> None:
-    """``--config-dir`` and repeatable ``--set key.path=value``."""
+    """``--config-dir``, repeatable ``--profile NAME`` and repeatable ``--set key.path=value``."""
     parser.add_argument("--config-dir", type=Path, default=CONFIG_DIR,
                         help="directory with rig.yaml, controller.yaml, supervisor.yaml "
                              "(default: %(default)s)")
+    parser.add_argument("--profile", dest="profiles", action="append", default=[], metavar="NAME",
+                        help="apply configs/profiles/NAME.yaml (or a path) before any --set, e.g. "
+                             "--profile development-bus")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override a config value, e.g. --set rig.plant.friction.load_viscous=0")
+
+
+def expand_profiles(args: argparse.Namespace) -> None:
+    """Put the settings of every ``--profile`` in front of ``args.overrides`` (``--set`` wins).
+
+    Called once after parsing, so every verb sees, reports and logs the values in force.
+    """
+    profiles = getattr(args, "profiles", None)
+    if profiles:
+        expanded = [o for name in profiles for o in profile_overrides(name, args.config_dir)]
+        args.overrides = [*expanded, *args.overrides]
 
 
 def add_scenario_arg(parser: argparse.ArgumentParser, default: str | None = None) -> None:
@@ -29,8 +48,12 @@ def add_scenario_arg(parser: argparse.ArgumentParser, default: str | None = None
 
 
 def add_bus_arg(parser: argparse.ArgumentParser, help_text: str) -> None:
-    """``--bus INTERFACE:CHANNEL`` (split at the first colon)."""
+    """``--bus INTERFACE:CHANNEL`` (split at the first colon) and repeatable ``--bus-option K=V``."""
     parser.add_argument("--bus", default=None, metavar="INTERFACE:CHANNEL", help=help_text)
+    parser.add_argument("--bus-option", dest="bus_options", action="append", default=[], metavar="KEY=VALUE",
+                        help="a further can.Bus keyword argument, e.g. port=43200 (udp_multicast: every "
+                             "group on one port reaches every listener on that port; a bench of its own "
+                             "needs its own port)")
 
 
 def add_live_args(parser: argparse.ArgumentParser) -> None:
@@ -60,12 +83,27 @@ def announce_live(url: str) -> None:
     print(f"Foxglove live view: {url} (Open connection -> Foxglove WebSocket)", file=sys.stderr, flush=True)
 
 
-def parse_bus(text: str) -> tuple[str, str]:
-    """``socketcan:vcan0`` -> ('socketcan', 'vcan0'); ``remote:ws://h:1/`` keeps the rest intact."""
+def parse_bus(text: str, options: Sequence[str] = ()) -> BusSpec:
+    """``socketcan:vcan0`` -> BusSpec('socketcan', 'vcan0'); ``remote:ws://h:1/`` keeps the rest
+    intact; ``options`` are ``KEY=VALUE`` strings (values read as YAML scalars: 43200 is an int)."""
     interface, sep, channel = text.partition(":")
     if not sep or not interface or not channel:
         raise ConfigError("--bus", text, "expected INTERFACE:CHANNEL, e.g. virtual:sea-hil or socketcan:can0")
-    return interface, channel
+    return BusSpec(interface, channel, parse_bus_options(options))
+
+
+def parse_bus_options(options: Sequence[str]) -> dict[str, Any]:
+    """``["port=43200"]`` -> ``{"port": 43200}``."""
+    out: dict[str, Any] = {}
+    for text in options:
+        key, sep, raw = text.partition("=")
+        if not sep or not key.strip():
+            raise ConfigError("--bus-option", text, "expected KEY=VALUE, e.g. port=43200")
+        try:
+            out[key.strip()] = yaml.safe_load(raw) if raw.strip() else ""
+        except yaml.YAMLError as exc:
+            raise ConfigError("--bus-option", text, f"invalid value: {exc}") from None
+    return out
 
 
 def config_from_args(args: argparse.Namespace) -> Config:

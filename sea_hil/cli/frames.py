@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 
 from sea_hil.cli.common import add_config_args, config_from_args
+from sea_hil.cli.terminal import print_out
 from sea_hil.protocol.codec import Codec
 from sea_hil.protocol.examples import example_cycle
 from sea_hil.protocol.frames import Received
@@ -24,12 +25,13 @@ def run(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     codec = Codec(axis=config.rig.bus.axis)
     scale = EncoderScale.from_rig(config.rig)
-    print(f"sea-hil protocol {codec.version[0]}.{codec.version[1]}, axis {codec.axis}, "
-          f"DBC sha256 {codec.sha256[:16]}...")
+    lines = [f"sea-hil protocol {codec.version[0]}.{codec.version[1]}, axis {codec.axis}, "
+             f"DBC sha256 {codec.sha256[:16]}..."]
     for what, payload in example_cycle(codec, scale, args.cycle):
         msg = codec.encode(payload, counter=0)
         back = codec.decode(msg)
         assert isinstance(back, Received), back
-        print(f"  {what:<20} 0x{msg.arbitration_id:03X} [{msg.dlc}] {msg.data.hex(' ').upper()}  "
-              f"{back.payload}")
+        lines.append(f"  {what:<20} 0x{msg.arbitration_id:03X} [{msg.dlc}] {msg.data.hex(' ').upper()}  "
+                     f"{back.payload}")
+    print_out("\n".join(lines))
     return 0

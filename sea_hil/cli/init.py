@@ -17,7 +17,7 @@ DEFAULT_DIR = Path("sea-hil-config")
 
 
 def copy_configs(dest: Path, *, force: bool = False) -> list[Path]:
-    """Copy every shipped config file into ``dest`` (keeping ``scenarios/``, ``foxglove/``)."""
+    """Copy every shipped config file into ``dest`` (keeping ``scenarios/``, ``profiles/``, ``foxglove/``)."""
     src = config_dir()
     if dest.exists() and not dest.is_dir():
         raise ConfigError(str(dest), "<folder>", "exists and is not a folder")
@@ -43,6 +43,6 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     written = copy_configs(args.dir, force=args.force)
     print(f"sea-hil init: {len(written)} files in {args.dir}/ (rig.yaml, controller.yaml, supervisor.yaml, "
-          "scenarios/, foxglove/)")
+          "scenarios/, profiles/, foxglove/)")
     print(f"  edit them, then run with: sea-hil run --config-dir {args.dir}")
     return 0

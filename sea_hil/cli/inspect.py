@@ -10,6 +10,7 @@ import json
 from dataclasses import asdict
 from pathlib import Path
 
+from sea_hil.cli.terminal import print_out
 from sea_hil.log.inspect import analyse, format_report
 
 
@@ -20,8 +21,6 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     rep = analyse(args.log)  # LogError: exit 2
-    if args.json:
-        print(json.dumps(asdict(rep), indent=2, default=str))
-    else:
-        print(format_report(rep))
+    # a reader that stops early (`| head`) does not change the verdict: same exit code
+    print_out(json.dumps(asdict(rep), indent=2, default=str) if args.json else format_report(rep))
     return 0 if rep.complete else 1

@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 import sys
 import textwrap
-import time
 from datetime import datetime
 from pathlib import Path
 from typing import TextIO
@@ -27,10 +26,13 @@ from sea_hil.cli.common import (
     config_from_args,
     live_from_args,
     parse_bus,
+    parse_bus_options,
 )
+from sea_hil.cli.terminal import COLUMNS, StatusLine
 from sea_hil.config.loading import load_scenario
 from sea_hil.config.model import Config
 from sea_hil.errors import ConfigError
+from sea_hil.host.bus import BusSpec
 from sea_hil.host.clock import RealtimeSettings
 from sea_hil.host.driver import Driver
 from sea_hil.host.signals import stop_on_signals
@@ -84,56 +86,33 @@ def overrides_from_args(args: argparse.Namespace) -> list[str]:
     return extra
 
 
-#: terminal lines are kept within this many columns
-COLUMNS = 79
-#: without a terminal (a pipe, a file) the status is a plain line this often (s)
-PLAIN_STATUS_INTERVAL = 5.0
-
-
 def status_text(driver: Driver) -> str:
-    """One status line (at most :data:`COLUMNS` characters): time, state, q, E_p, P_act, K, D."""
+    """One status line: time, state, q, E_p, P_act, K, D (SI units)."""
     out = driver.last_output
     state = driver.supervisor.state.value
     if out is None:
         return f"{state} bring-up ..."
-    return (f"t {out.t:6.2f} s {state:<8} q {out.q:+5.2f} rad E_p {out.E_p:5.3f} J "
-            f"P {out.P_act:+5.2f} W K {out.K:4.2f} Nm/rad D {out.D:5.3f} Nms/rad")[:COLUMNS]
+    return (f"{out.t:.2f} s {state} q {out.q:+.2f} rad E_p {out.E_p:.3f} J "
+            f"P {out.P_act:+.2f} W K {out.K:.2f} Nm/rad D {out.D:.3f} Nms/rad")
 
 
-class StatusLine:
-    """The live status (called from the status thread, never the control thread).
+class RunStatus:
+    """The run's live status (called from the status thread, never the control thread); the
+    real-time settings once the loop runs."""
 
-    On a terminal it redraws one line; into a pipe or a file it prints a plain line every
-    :data:`PLAIN_STATUS_INTERVAL` s instead of carriage returns.
-    """
-
-    def __init__(self, stream: TextIO = sys.stderr) -> None:
-        self.stream = stream
-        self.tty = stream.isatty()
-        self._reported = False  # the real-time settings were printed once
-        self._next_plain = 0.0
-        self.drawn = False  # a redrawn line is open (the caller ends it)
+    def __init__(self, line: StatusLine | None = None) -> None:
+        self.line = line or StatusLine()
+        self._reported = False
 
     def __call__(self, driver: Driver) -> None:
         if driver.last_output is not None and driver.realtime_report and not self._reported:
             self._reported = True
-            self._line("".join(f"real-time: {line}\n" for line in driver.realtime_report).rstrip("\n"))
-        if self.tty:
-            self.stream.write("\r" + status_text(driver).ljust(COLUMNS))
-            self.drawn = True
-        elif time.monotonic() >= self._next_plain:
-            self._next_plain = time.monotonic() + PLAIN_STATUS_INTERVAL
-            self._line(status_text(driver))
-        self.stream.flush()
-
-    def _line(self, text: str) -> None:
-        self.stream.write(("\r" if self.tty else "") + text + "\n")
+            for text in driver.realtime_report:
+                self.line.print(f"real-time: {text}")
+        self.line.update(status_text(driver))
 
     def end(self) -> None:
-        """Close a redrawn line."""
-        if self.drawn:
-            self.stream.write("\n")
-            self.stream.flush()
+        self.line.end()
 
 
 def describe_end(s: RunSummary) -> str:
@@ -188,16 +167,21 @@ def default_log_path(scenario: str, out_dir: Path = Path("runs")) -> Path:
     return out_dir / f"{stamp}-{scenario}.mcap"
 
 
-def choose_bus(args: argparse.Namespace, config: Config) -> tuple[str, str] | None:
+def choose_bus(args: argparse.Namespace, config: Config) -> BusSpec | None:
     """The rig's bus: ``--bus``, else rig.yaml's ``bus`` section; None = the built-in virtual rig.
 
     One rule for ``run`` and ``sim``: rig.yaml's ``virtual`` interface means the simulation
     (in-process); any other configured interface is a real bus, never silently simulated.
     """
     if args.bus:
-        return parse_bus(args.bus)
+        return parse_bus(args.bus, args.bus_options)
     bus = config.rig.bus
-    return None if bus.interface == "virtual" else (bus.interface, bus.channel)
+    if bus.interface == "virtual":
+        if args.bus_options:
+            raise ConfigError("--bus-option", " ".join(args.bus_options),
+                              "needs --bus (the built-in virtual rig has no bus to pass it to)")
+        return None
+    return BusSpec(bus.interface, bus.channel, parse_bus_options(args.bus_options))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -207,14 +191,15 @@ def run(args: argparse.Namespace) -> int:
     bus = choose_bus(args, config)
     lockstep = (bus is None) if args.lockstep is None else args.lockstep
     if bus is not None and lockstep:
-        raise ConfigError("--lockstep", f"{bus[0]}:{bus[1]}",
+        raise ConfigError("--lockstep", str(bus),
                           "lockstep needs the built-in virtual rig; a run on a bus is real time")
     log_path = None if args.no_log else (args.log or default_log_path(scenario.name))
-    status = None if args.quiet else StatusLine()
+    status = None if args.quiet else RunStatus()
     mode = "lockstep" if lockstep else "real time"
-    where = "built-in virtual rig" if bus is None else f"{bus[0]}:{bus[1]}"
-    print(f"sea-hil run: {scenario.name}, {where}, {mode}, {config.rig.control_rate:g} Hz, "
-          f"modulation {config.controller.safety.modulation.value}", file=sys.stderr)
+    where = "built-in virtual rig" if bus is None else str(bus)
+    print(textwrap.fill(f"sea-hil run: {scenario.name}, {where}, {mode}, {config.rig.control_rate:g} Hz, "
+                        f"modulation {config.controller.safety.modulation.value}", COLUMNS,
+                        subsequent_indent="    "), file=sys.stderr)
     with stop_on_signals() as request:
         options = RunOptions(
             duration=args.duration, lockstep=lockstep, bus=bus, log_path=log_path,

@@ -1,19 +1,26 @@
 """``sea-hil sim``: run the virtual rig alone on any python-can bus until Ctrl-C / SIGTERM.
 
-Real time by default (the firmware thread follows ``time.monotonic``); ``--lockstep`` instead
-advances the plant one period per valid Sync as fast as Syncs arrive (the host drives time).
-``--duration`` stops after that many seconds of wall-clock time (default: run until interrupted).
-On exit the amplifier is switched off and the bus is shut down.
+The bus is ``--bus``, else rig.yaml's ``bus``; while that says ``virtual`` (a process-local
+bus no other process could reach) the rig serves ``bus.development_bus`` instead (UDP
+multicast on an interface-local IPv6 group, by default), and says so.
+
+The scenario (its world time, the load's motion, the fault schedule) starts at a host's first
+Sync after bring-up, and starts again when a new host configures the rig.  Real time by default
+(the plant follows ``time.monotonic``); ``--lockstep`` advances the plant exactly one period per
+valid Sync instead (the host drives simulated time; the firmware's heartbeats and watchdogs still
+run on the wall clock, so ``sea-hil run --bus`` brings it up as any rig).  ``--duration`` stops
+after that many seconds of wall-clock time (default: until interrupted).  On exit the amplifier is
+switched off and the bus is shut down.
 """
 
 from __future__ import annotations
 
 import argparse
-import signal
+import contextlib
+import math
 import sys
 import threading
 import time
-from types import FrameType
 
 from sea_hil.cli.common import (
     add_bus_arg,
@@ -24,9 +31,13 @@ from sea_hil.cli.common import (
     config_from_args,
     live_from_args,
     parse_bus,
+    parse_bus_options,
 )
+from sea_hil.cli.terminal import StatusLine
 from sea_hil.config.loading import load_scenario
-from sea_hil.host.bus import open_bus
+from sea_hil.errors import ConfigError, RigError
+from sea_hil.host.bus import BusSpec
+from sea_hil.host.signals import stop_on_signals
 from sea_hil.log.writer import McapLogger
 from sea_hil.resources import CONFIG_DIR
 from sea_hil.rig.plant import Truth
@@ -53,31 +64,28 @@ def _status(rig: VirtualRig) -> str:
     tr = rig.truth
     if tr is None:
         return "waiting for Sync ..."
-    return (f"t {tr.t:8.3f} s  q {tr.q:+7.3f} rad  theta {tr.theta:+7.3f} rad  tau {tr.tau:+6.3f} Nm  "
-            f"i {tr.current:+6.3f} A  amp {rig.amp_state.name:<8} faults {int(rig.faults):#04x}  "
-            f"rejected {rig.rejected_commands}")
+    return (f"t {tr.t:6.2f} s q {tr.q:+5.2f} rad tau {tr.tau:+6.3f} Nm i {tr.current:+5.2f} A "
+            f"{rig.amp_state.name:<8} faults {int(rig.faults):#04x} rejected {rig.rejected_commands}")
 
 
 def run(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     config_dir = getattr(args, "config_dir", CONFIG_DIR)
     scenario = load_scenario(args.scenario or DEFAULT_SCENARIO, config_dir)
+    bus_config = config.rig.bus
+    note = ""
     if args.bus:
-        interface, channel = parse_bus(args.bus)
+        spec = parse_bus(args.bus, args.bus_options)
+    elif bus_config.interface == "virtual":
+        spec = parse_bus(bus_config.development_bus, args.bus_options)
+        note = (f"rig.yaml's bus is 'virtual' (process-local, no other process could reach it): "
+                f"serving bus.development_bus; connect with `sea-hil run --bus {bus_config.development_bus}"
+                + "".join(f" --bus-option {o}" for o in args.bus_options) + "`")
     else:
-        interface, channel = config.rig.bus.interface, config.rig.bus.channel
-    if args.duration is not None and args.duration <= 0.0:
-        print("sea-hil sim: --duration must be > 0 s", file=sys.stderr)
-        return 2
-    stop = threading.Event()
-
-    def on_signal(signum: int, frame: FrameType | None) -> None:
-        stop.set()
-
-    previous = None
-    if threading.current_thread() is threading.main_thread():
-        previous = signal.signal(signal.SIGTERM, on_signal)
-    lines_open = False
+        spec = BusSpec(bus_config.interface, bus_config.channel, parse_bus_options(args.bus_options))
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0.0):
+        raise ConfigError("--duration", str(args.duration), "must be a finite number of seconds > 0")
+    line = StatusLine(sys.stdout)
 
     live_settings = live_from_args(args)
     live = None
@@ -87,9 +95,7 @@ def run(args: argparse.Namespace) -> int:
         announce_live(live.live_url)
 
     def on_event(t: float, level: str, text: str) -> None:
-        nonlocal lines_open
-        print(("\r\033[K" if lines_open else "") + f"[{t:9.3f} s] {level:<7} {text}", flush=True)
-        lines_open = False
+        line.print(f"[{t:9.3f} s] {level:<7} {text}")
         if live is not None:
             live.event(time.time_ns(), level.upper(), text, name="virtual-rig")
 
@@ -97,40 +103,51 @@ def run(args: argparse.Namespace) -> int:
         if live is not None:
             live.log("/sim/truth", time.time_ns(), truth)
 
-    bus = open_bus(interface, channel, config.rig.bus.bitrate)
-    rig = VirtualRig(bus, config, scenario, lockstep=args.lockstep,
-                     clock=time.monotonic if not args.lockstep else None, on_event=on_event,
-                     on_truth=on_truth)
-    print(f"sea-hil sim: scenario {scenario.name!r} on {interface}:{channel} "
-          f"({'lockstep' if args.lockstep else 'real time'}), axis {config.rig.bus.axis}; Ctrl-C to stop",
-          flush=True)
-    t_end = None if args.duration is None else time.monotonic() + args.duration
-    try:
-        if not args.lockstep:
-            rig.start()
-        next_status = 0.0
-        while not stop.is_set():
-            now = time.monotonic()
-            if t_end is not None and now >= t_end:
-                break
-            if args.lockstep:
-                rig.pump(timeout=0.05)  # host-driven time: wait for frames, handle all of them
-            else:
-                stop.wait(0.05)
-            if not args.quiet and now >= next_status:
-                print("\r\033[K" + _status(rig), end="", flush=True)
-                lines_open = True
-                next_status = now + STATUS_INTERVAL
-    except KeyboardInterrupt:
-        pass
-    finally:
-        rig.stop()
+    bus = spec.open(config.rig.bus.bitrate)
+    try:  # the firmware (heartbeats, watchdogs) runs on the wall clock in both modes
+        rig = VirtualRig(bus, config, scenario, lockstep=args.lockstep, clock=time.monotonic,
+                         on_event=on_event, on_truth=on_truth)
+    except BaseException:
         bus.shutdown()
         if live is not None:
             live.close()
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
-        if lines_open:
-            print()
-    print("sea-hil sim: stopped (amplifier off, bus closed)")
+        raise
+    if note:
+        line.print(f"sea-hil sim: {note}")
+    line.print(f"sea-hil sim: scenario {scenario.name!r} on {spec} "
+               f"({'lockstep' if args.lockstep else 'real time'}), axis {bus_config.axis}; it starts "
+               "at a host's first Sync; Ctrl-C to stop")
+    t_end = None if args.duration is None else time.monotonic() + args.duration
+    with contextlib.ExitStack() as cleanup:
+        request = cleanup.enter_context(stop_on_signals())  # SIGINT / SIGTERM: stop, tidy up, exit 0
+        cleanup.callback(line.end)
+        if live is not None:
+            cleanup.callback(live.close)
+        cleanup.callback(bus.shutdown)
+        cleanup.callback(rig.stop)  # first: amplifier off while the bus is still open
+        _serve(rig, args, line, request.stop, t_end)
+    if rig.failure is not None:
+        raise RigError(f"the firmware thread failed: {rig.failure!r} (amplifier off, bus closed)")
+    line.print("sea-hil sim: stopped (amplifier off, bus closed)")
     return 0
+
+
+def _serve(rig: VirtualRig, args: argparse.Namespace, line: StatusLine, stop: threading.Event,
+           t_end: float | None) -> None:
+    """Serve the bus until ``stop``, ``t_end`` (monotonic s) or a dead firmware thread."""
+    if not args.lockstep:
+        rig.start()
+    next_status = 0.0
+    while not stop.is_set():
+        now = time.monotonic()
+        if t_end is not None and now >= t_end:
+            return
+        if args.lockstep:
+            rig.pump(timeout=0.05)  # host-driven time: wait for frames, handle all of them
+        else:
+            stop.wait(0.05)
+            if rig.failure is not None:
+                return
+        if not args.quiet and now >= next_status:
+            line.update(_status(rig))
+            next_status = now + STATUS_INTERVAL

@@ -3,11 +3,13 @@
 :func:`load_config` reads ``rig.yaml``, ``controller.yaml`` and ``supervisor.yaml`` from a
 folder (default: the shipped configs, :data:`sea_hil.resources.CONFIG_DIR`), applies
 ``--set key=value`` overrides and validates everything; errors name the file, the key and the
-allowed range.
+allowed range.  A profile (``configs/profiles/NAME.yaml``, :func:`profile_overrides`) is a
+partial config tree applied as overrides, e.g. the development-bus profile.
 """
 
 from __future__ import annotations
 
+import json
 import typing
 from pathlib import Path
 from typing import Any
@@ -87,6 +89,55 @@ def load_config(
             source += f" (with --set {' '.join(touched)})"
         parts[name] = from_mapping(cls, raw[name], source)
     return Config(**parts)
+
+
+def profile_path(name_or_path: str, config_dir: Path | str = CONFIG_DIR) -> Path:
+    """``NAME`` -> config_dir/profiles/NAME.yaml if it exists, else ``name_or_path`` as a path."""
+    candidate = Path(config_dir) / "profiles" / f"{name_or_path}.yaml"
+    if candidate.is_file():
+        return candidate
+    path = Path(name_or_path)
+    if path.is_file():
+        return path
+    available = sorted(p.stem for p in (Path(config_dir) / "profiles").glob("*.yaml"))
+    raise ConfigError(str(name_or_path), "<file>", (
+        f"no profile {name_or_path!r}: neither {candidate} nor a file of that path exists; "
+        f"available: {', '.join(available) or 'none'}"))
+
+
+def profile_overrides(name_or_path: str, config_dir: Path | str = CONFIG_DIR) -> list[str]:
+    """A profile's settings as ``key.path=value`` overrides, in file order.
+
+    A profile is a partial tree of the three config files (sections ``rig``, ``controller``,
+    ``supervisor``); every leaf becomes one override, so it is validated, reported and logged
+    exactly as ``--set`` would be.
+    """
+    path = profile_path(name_or_path, config_dir)
+    data = read_yaml(path)
+    if not isinstance(data, dict) or not data:
+        raise ConfigError(str(path), "<top level>", "expected a mapping of config sections "
+                                                    f"({', '.join(_SECTIONS)})")
+    out: list[str] = []
+
+    def walk(node: object, key: list[str]) -> None:
+        if isinstance(node, dict):
+            if not node:
+                raise ConfigError(str(path), ".".join(key), "empty mapping")
+            for k, v in node.items():
+                walk(v, [*key, str(k)])
+        else:
+            out.append(f"{'.'.join(key)}={json.dumps(node)}")
+
+    for section, tree in data.items():
+        if section not in _SECTIONS:
+            raise ConfigError(str(path), str(section), f"unknown section; allowed: {', '.join(_SECTIONS)}")
+        walk(tree, [str(section)])
+    return out
+
+
+def list_profiles(config_dir: Path | str = CONFIG_DIR) -> list[str]:
+    """Names of the profiles in config_dir/profiles."""
+    return sorted(p.stem for p in (Path(config_dir) / "profiles").glob("*.yaml"))
 
 
 def dump_config(config: Config) -> str:

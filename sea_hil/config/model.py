@@ -83,6 +83,23 @@ class BusConfig:
     timing_uncertainty: float = param(
         unit="s", ge=0.0, le=0.1,
         doc="how well the moment a new command takes effect at the amplifier is known (latency jitter)")
+    development_bus: str = param(
+        doc="INTERFACE:CHANNEL that `sea-hil sim` serves when interface is virtual (a virtual bus is "
+            "process-local: no other process could reach it)")
+
+    def validate(self, source: str, prefix: str) -> None:
+        """``development_bus`` must read INTERFACE:CHANNEL."""
+        interface, sep, channel = self.development_bus.partition(":")
+        if not (interface and sep and channel):
+            key = f"{prefix}.development_bus" if prefix else "development_bus"
+            raise ConfigError(source, key, f"{self.development_bus!r} is not INTERFACE:CHANNEL, "
+                                           "e.g. udp_multicast:ff11::5ea")
+
+    @property
+    def development(self) -> tuple[str, str]:
+        """``development_bus`` as (interface, channel)."""
+        interface, _, channel = self.development_bus.partition(":")
+        return interface, channel
 
 
 @dataclass(frozen=True, kw_only=True)

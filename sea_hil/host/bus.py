@@ -1,7 +1,8 @@
 """Opening a python-can bus, with one clear error when it cannot be opened.
 
 Any python-can interface works (``socketcan``, ``pcan``, ``kvaser``, ``udp_multicast``,
-``remote``, ``virtual``, ...).  A bus that cannot be opened raises
+``remote``, ``virtual``, ...); a :class:`BusSpec` names one (interface, channel and any further
+``can.Bus`` keyword arguments, e.g. ``port`` of ``udp_multicast``).  A bus that cannot be opened raises
 :class:`~sea_hil.errors.BusError` naming the bus and the cause -- e.g. a kernel without
 SocketCAN, an unknown interface, a server that refuses the connection -- instead of a
 traceback from deep inside python-can.
@@ -10,6 +11,8 @@ traceback from deep inside python-can.
 from __future__ import annotations
 
 import errno
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from typing import Any
 
 import can
@@ -20,12 +23,29 @@ from sea_hil.errors import BusError
 NO_BITRATE = frozenset({"virtual", "remote", "udp_multicast"})
 
 
+@dataclass(frozen=True)
+class BusSpec:
+    """A python-can bus: ``can.Bus(interface=..., channel=..., **options)``."""
+
+    interface: str
+    channel: str
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+    def __str__(self) -> str:
+        extra = "".join(f" {k}={v}" for k, v in self.options.items())
+        return f"{self.interface}:{self.channel}{extra}"
+
+    def open(self, bitrate: int | None = None) -> can.BusABC:
+        """The bus, or :class:`BusError` saying why it cannot be opened."""
+        return open_bus(self.interface, self.channel, bitrate, **self.options)
+
+
 def open_bus(interface: str, channel: str, bitrate: int | None = None, **kwargs: Any) -> can.BusABC:
     """``can.Bus(interface, channel, ...)``, or :class:`BusError` saying why it cannot be opened."""
     options = dict(kwargs)
     if bitrate is not None and interface not in NO_BITRATE:
         options["bitrate"] = bitrate
-    where = f"{interface}:{channel}"
+    where = f"{interface}:{channel}" + "".join(f" {k}={v}" for k, v in kwargs.items())
     try:
         return can.Bus(interface=interface, channel=channel, **options)
     except OSError as exc:

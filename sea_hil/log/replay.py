@@ -1,10 +1,13 @@
 """``sea-hil replay LOG --bus INTERFACE:CHANNEL``: send a recorded rig's frames back onto a bus.
 
 By default only the rig-side frames (``/can/rx``: what the host received) are sent, with their
-recorded timing (scaled by ``--speed``; ``--speed 0`` sends as fast as possible), onto a
-``virtual`` bus -- for testing a host against a recorded rig.  Sending the host's commands
-(``--include-host-frames``) or sending anything onto a non-virtual interface can move real
-hardware and is refused (exit 2) unless ``--i-understand-this-moves-hardware`` is given.
+recorded timing (scaled by ``--speed``; ``--speed 0`` sends as fast as possible), onto a bus
+that no hardware is on -- for testing a host in another process against a recorded rig:
+``udp_multicast`` on an interface-local IPv6 group (``ff11::/16``: never leaves the host, e.g.
+the development bus ``udp_multicast:ff11::5ea``).  (A ``virtual`` bus is safe too, but only
+reaches the replaying process itself.)  Sending the host's commands (``--include-host-frames``) or
+sending anything onto any other interface can move real hardware and is refused (exit 2) unless
+``--i-understand-this-moves-hardware`` is given.
 """
 
 from __future__ import annotations
@@ -18,13 +21,21 @@ HARDWARE_FLAG = "--i-understand-this-moves-hardware"
 SAFE_INTERFACES = frozenset({"virtual"})
 
 
-def refusal(interface: str, include_host_frames: bool, confirmed: bool) -> str | None:
+def host_local(interface: str, channel: str) -> bool:
+    """No hardware can be on this bus: a virtual one, or UDP multicast scoped to this host."""
+    if interface in SAFE_INTERFACES:
+        return True
+    return interface == "udp_multicast" and channel.lower().startswith("ff11:")
+
+
+def refusal(interface: str, include_host_frames: bool, confirmed: bool, channel: str = "") -> str | None:
     """Why this replay is refused, or None if it may go ahead."""
     if confirmed:
         return None
-    if interface not in SAFE_INTERFACES:
-        return (f"refusing to replay onto interface {interface!r}: only 'virtual' buses are safe; a real "
-                f"bus may reach an amplifier. Pass {HARDWARE_FLAG} if that is what you want.")
+    if not host_local(interface, channel):
+        return (f"refusing to replay onto {interface}:{channel}: only a virtual bus or udp_multicast on "
+                f"an interface-local group (ff11::...) is safe; a real bus may reach an amplifier. "
+                f"Pass {HARDWARE_FLAG} if that is what you want.")
     if include_host_frames:
         return (f"refusing to send the host's recorded commands (AmpCommand, Configure, ...): a rig on the "
                 f"bus would act on them. Pass {HARDWARE_FLAG} together with --include-host-frames.")

@@ -17,10 +17,10 @@ the command watchdog) and answers a rejected Configure or FaultReset with Ack BA
 ``AmpCommand.SyncEcho`` is not checked. Frames of other nodes are ignored.
 
 Scenario time. The scenario -- the world acting on the load, the plant from its initial state,
-the fault schedule -- starts (t = 0) at the first valid Sync of a host (the host's bring-up);
-until then the plant holds its initial state, however long the rig has been up.  A later host's
-bring-up (a Configure while running, as after a host restart) starts it again from the
-beginning at that host's first Sync.
+the fault schedule -- starts (t = 0) at the first valid Sync of a host; until then the plant
+holds its initial state, however long the rig has been up.  A host's accepted Configure (its
+bring-up, also after a host restart) starts it again from the beginning at the next Sync, so a
+run always sees the scenario from t = 0.
 
 Sync. On each valid Sync the plant advances (lockstep: exactly one control period, except on
 the Sync that starts the scenario, which samples t = 0; real time: the plant runs continuously), the
@@ -47,6 +47,7 @@ injection and every firmware event is reported through ``on_event(t, level, text
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import threading
 import time
@@ -114,13 +115,16 @@ class VirtualRig:
         self._rx = Endpoint(self.codec)
         # both nodes share the DBC's heartbeat period
         self._heartbeat = HeartbeatTimer(self.codec.heartbeat_period(Node.ENCODER))
-        #: the scenario (world time, plant, fault schedule) runs from a host's first Sync
+        #: the scenario (world time, plant, fault schedule) runs from a host's first Sync; a
+        #: host's accepted Configure (its bring-up) starts it again at the next Sync
         self.scenario_running = False
-        self._rearm = False  # a new host configured the rig: its next Sync restarts the scenario
+        self._armed = True  # the next Sync starts the scenario
         # real time
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._rt_plant_clock = 0.0
+        #: why the real-time firmware thread died (None while it runs or never failed)
+        self.failure: BaseException | None = None
 
     # ------------------------------------------------------------------ public API
 
@@ -223,17 +227,19 @@ class VirtualRig:
 
     def _start_scenario(self) -> None:
         """t = 0: the world, the plant's initial state and the fault schedule start now."""
-        if self._rearm:  # a new session: from the initial state, with the schedule from its start
+        again = self.scenario_running
+        if again:  # a new session: the fault schedule from its start again
             self.injector = FaultInjector(self.scenario.faults, self.config.rig.bus.bitrate,
                                           on_event=self._event,
                                           on_amplifier_fault=self._inject_amplifier_fault)
             self.faulty_bus.injector = self.injector
-            self._rearm = False
+        self._armed = False
         self.t = 0.0
         self.state = self.world.initial_state(self.config.rig)
         self._rt_plant_clock = self.clock()
         self.scenario_running = True
-        self._event("info", f"scenario {self.scenario.name!r} starts: a host is syncing")
+        self._event("info", f"scenario {self.scenario.name!r} " + (
+            "starts again: a host configured the rig" if again else "starts: a host is syncing"))
 
     def _advance_period(self) -> None:
         if not self.scenario_running:
@@ -279,8 +285,8 @@ class VirtualRig:
                 self.amplifier.host_heartbeat(now)
             case Configure() as c:
                 self._apply(self.amplifier.configure(c, result.counter))
-                if self.scenario_running and self.amplifier.state is AmpState.DISABLED:
-                    self._rearm = True  # a host's bring-up: its next Sync starts the scenario again
+                if self.amplifier.state is AmpState.DISABLED:  # accepted: a host's bring-up
+                    self._armed = True
             case FaultReset():
                 self._apply(self.amplifier.fault_reset(result.counter, now, t=self.t,
                                                        theta_dot=self.state.theta_dot))
@@ -294,7 +300,7 @@ class VirtualRig:
             return 0
 
     def _on_sync(self, sync: Sync, now: float) -> None:
-        if self._rearm or not self.scenario_running:
+        if self._armed:
             self._start_scenario()  # this Sync samples t = 0
         elif self.lockstep:
             self._advance_period()
@@ -339,6 +345,15 @@ class VirtualRig:
     # ------------------------------------------------------------------ real time
 
     def _run(self) -> None:
+        try:
+            self._serve()
+        except BaseException as exc:  # a dead firmware must be seen, not hang its users
+            self.failure = exc
+            self._event("error", f"virtual rig firmware stopped: {exc!r}")
+            with contextlib.suppress(Exception):
+                self.shutdown()
+
+    def _serve(self) -> None:
         # Frames are handled the moment they arrive (the plant is first advanced to "now"); between
         # frames the thread wakes only for heartbeats and watchdogs, at 1 ms resolution, so an
         # in-process rig leaves the host's control thread the CPU (and the GIL).

@@ -1,0 +1,141 @@
+"""Ctrl-C and SIGTERM stop a run in every mode (issue 15): USER_STOP, torque off, a finished log.
+
+Each test starts ``sea-hil run`` as a subprocess in its own session (so the signal goes to it
+alone, as the terminal's ^C goes to its foreground job), signals it once the control loop runs,
+and checks what a user relies on: the documented exit code (128 + signal number), the summary on
+stdout, no traceback, a finished ``.mcap`` (no ``.part``) whose last supervisor state is SAFE for
+USER_STOP with the configured stop category, and a disable as the last AmpCommand.  The time to
+exit is printed and recorded, and bounded only loosely (a hang, not a slow machine, fails).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from conftest import Proc, Processes, dev_bus, sea_hil_command
+
+from sea_hil.log.reader import Log
+from sea_hil.protocol.frames import AmpCommand, AmpState
+
+pytestmark = pytest.mark.slow
+
+#: a hang fails the test; exits are printed (the issue asks for < 1 s, measured in the note)
+EXIT_BOUND = 15.0  # s
+START_TIMEOUT = 60.0  # s until the control loop runs
+
+
+def wait_until_running(proc: Proc, log: Path, timeout: float = START_TIMEOUT) -> None:
+    """The log is open and has grown past bring-up: the control loop runs."""
+    part = log.with_name(log.name + ".part")
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if not proc.alive():
+            pytest.fail(f"the run ended before it was signalled\n{proc.output()}")
+        if part.exists() and part.stat().st_size > 64_000:
+            return
+        time.sleep(0.05)
+    pytest.fail(f"the run did not start within {timeout} s\n{proc.output()}")
+
+
+def signal_and_wait(proc: Proc, sig: int, record_property, *, second_after: float | None = None) -> float:
+    """Send ``sig`` (and a second one ``second_after`` s later); the seconds until the exit."""
+    t0 = time.monotonic()
+    os.kill(proc.pid, sig)
+    if second_after is not None:
+        time.sleep(second_after)
+        if proc.alive():
+            os.kill(proc.pid, sig)
+    try:
+        proc.wait(timeout=EXIT_BOUND)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"no exit within {EXIT_BOUND} s of {signal.Signals(sig).name}\n{proc.output()}")
+    took = time.monotonic() - t0
+    print(f"\n{signal.Signals(sig).name} -> exit {proc.popen.returncode} after {took * 1e3:.0f} ms")
+    record_property("signal_to_exit_s", round(took, 3))
+    return took
+
+
+def check_stopped_by_the_operator(proc: Proc, log_path: Path, sig: int, category: int = 0) -> Log:
+    out = proc.output()
+    assert proc.popen.returncode == 128 + sig, out
+    assert "Traceback" not in out, out
+    assert f"operator stop (category {category}), torque off" in out, out
+    assert log_path.exists() and not log_path.with_name(log_path.name + ".part").exists(), out
+    log = Log(log_path)
+    assert log.complete, out
+    last = log.messages("/safety/supervisor")[-1]
+    assert (last["state"], last["reason"]) == ("SAFE", "USER_STOP"), last
+    stops = [m for m in log.messages("/safety/supervisor") if m["reason"] == "USER_STOP"]
+    assert stops[0]["stop_category"] == category, stops[0]
+    commands = [m for m in log.messages("/can/decoded/AmpCommand")]
+    assert commands and commands[-1]["Enable"] == "DISABLE", commands[-1]
+    return log
+
+
+def start_run(processes: Processes, tmp_path: Path, *args: str) -> tuple[Proc, Path]:
+    log = tmp_path / "run.mcap"
+    proc = processes.start("run", sea_hil_command("run", "--quiet", "--log", str(log), *args))
+    return proc, log
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_lockstep_run_stops_on_a_signal(processes, tmp_path, record_property, sig):
+    proc, log = start_run(processes, tmp_path, "--duration", "3600")
+    wait_until_running(proc, log)
+    signal_and_wait(proc, sig, record_property)
+    check_stopped_by_the_operator(proc, log, sig)
+
+
+@pytest.mark.realtime
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_realtime_in_process_run_stops_on_a_signal(processes, tmp_path, record_property, sig):
+    # the development profile's wider watchdogs: a hiccup of this shared machine must not end
+    # the run before the signal does
+    proc, log = start_run(processes, tmp_path, "--realtime", "--duration", "120",
+                          "--profile", "development-bus")
+    wait_until_running(proc, log)
+    signal_and_wait(proc, sig, record_property)
+    check_stopped_by_the_operator(proc, log, sig)
+
+
+def test_a_second_sigint_cuts_a_controlled_stop_short(processes, tmp_path, record_property):
+    # A category-1 operator stop damps for category1_duration before torque off; a second ^C
+    # turns torque off at once: the log shows SAFE long before that duration (in log time).
+    proc, log_path = start_run(processes, tmp_path, "--realtime", "--duration", "120",
+                               "--profile", "development-bus",
+                               "--set", "supervisor.user_stop_category=1",
+                               "--set", "supervisor.category1_duration=5.0")
+    wait_until_running(proc, log_path)
+    signal_and_wait(proc, signal.SIGINT, record_property, second_after=0.3)
+    log = check_stopped_by_the_operator(proc, log_path, signal.SIGINT, category=1)
+    records = log.messages("/safety/supervisor")
+    first = next(m for m in records if m["reason"] == "USER_STOP")
+    safe = records[-1]
+    assert safe["t"] - first["t"] < 2.5, (first, safe)  # far less than the 5 s controlled stop
+
+
+@pytest.mark.realtime
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_run_on_a_bus_stops_on_a_signal_and_the_rig_ends_disabled(processes, observers, tmp_path,
+                                                                   record_property, sig):
+    bus_args, bus_kwargs = dev_bus()  # this test's own port
+    observer = observers(**bus_kwargs)
+    processes.start("sim", sea_hil_command("sim", *bus_args, "--quiet"))
+    proc, log = start_run(processes, tmp_path, *bus_args, "--duration", "120",
+                          "--profile", "development-bus")
+    wait_until_running(proc, log)
+    signal_and_wait(proc, sig, record_property)
+    check_stopped_by_the_operator(proc, log, sig)
+
+    # The host's last word to the amplifier was a disable, and the amplifier's own answer to a
+    # Sync afterwards: no current (DISABLED, or FAULT once it noticed the host's heartbeat gone).
+    commands = [f.payload for f in observer.snapshot() if isinstance(f.payload, AmpCommand)]
+    assert commands and not commands[-1].enable, commands[-1:]
+    status, _ = observer.probe_status()
+    assert status is not None, "the rig did not answer the observer's Sync"
+    assert status.state in (AmpState.DISABLED, AmpState.FAULT) and status.current == 0.0, status
