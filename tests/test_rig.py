@@ -512,3 +512,31 @@ def test_real_time_mode_answers_syncs():
         host_bus.shutdown()
         rig_bus.shutdown()
     assert rig.amp_state is AmpState.DISABLED
+
+
+def test_the_scenario_starts_when_a_host_brings_the_rig_up_not_when_the_rig_starts():
+    # Issue 15: a host that comes 7 s after `sea-hil sim` must see the scenario from t = 0, not
+    # join it mid-pull. The rig idles (heartbeats, watchdogs) on its clock; the world does not run.
+    h = make_host("paper-pull-release")
+    try:
+        initial = World(h.rig.scenario.config).initial_state(h.config.rig)
+        for _ in range(70):  # 7 s of rig time with no host: only housekeeping
+            h.t = round(h.t + 0.1, 12)
+            h.rig.pump()
+        assert not h.rig.scenario_running and h.rig.state == initial
+        assert h.rig.t == 0.0
+        h.cycle_once()  # the host's first Sync samples t = 0
+        assert h.truths[-1].t == 0.0 and h.truths[-1].q == initial.q
+        for _ in range(300):  # 1.5 s into the pull
+            h.cycle_once()
+        assert h.rig.t == pytest.approx(300 * h.dt) and h.rig.state.q != initial.q
+        # A new host's bring-up (its accepted Configure) starts the scenario again from t = 0,
+        # with the fault schedule from its start.
+        h.send(Configure(command_timeout=0.02, current_limit=10.0, host_heartbeat_timeout=0.3))
+        (ack,) = h.payloads(h.decoded(h.collect()), Ack)
+        assert ack.result is AckResult.ACCEPTED
+        h.cycle_once()
+        assert h.truths[-1].t == 0.0 and h.rig.state.q == initial.q
+        assert any("starts again" in text for _t, _level, text in h.events)
+    finally:
+        h.close()
