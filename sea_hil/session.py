@@ -21,6 +21,7 @@ import can
 from sea_hil.config.loading import dump_config
 from sea_hil.config.model import Config
 from sea_hil.config.scenario import Scenario
+from sea_hil.control.controller import ControlOutput
 from sea_hil.control.reference import ReferenceTrajectory
 from sea_hil.errors import BringupError
 from sea_hil.host.bus import BusSpec
@@ -53,6 +54,10 @@ class RunOptions:
     live: LiveSettings | None = None
     #: called with the live view's ws:// URL once it serves
     on_live: Callable[[str], None] | None = None
+    #: called with every cycle's ControlOutput, on the control thread (keep it cheap)
+    on_output: Callable[[ControlOutput], None] | None = None
+    #: in-process rig only: called with the rig's ground truth at every sample, on the rig's side
+    on_truth: Callable[[Truth], None] | None = None
 
 
 @dataclass
@@ -156,9 +161,13 @@ def run_session(config: Config, scenario: Scenario, options: RunOptions) -> RunR
             assert rig_bus is not None
             lg = logger
 
+            observe_truth = options.on_truth
+
             def on_truth(truth: Truth) -> None:
                 if lg is not None:
                     lg.log("/sim/truth", clock.wall_ns(), truth)
+                if observe_truth is not None:
+                    observe_truth(truth)
 
             def on_event(t: float, level: str, text: str) -> None:
                 if lg is not None:
@@ -177,6 +186,7 @@ def run_session(config: Config, scenario: Scenario, options: RunOptions) -> RunR
                         reference=ReferenceTrajectory(scenario.config.reference),
                         channel=f"{interface}:{channel}",
                         realtime=None if lockstep else options.realtime)
+        driver.on_output = options.on_output
         if logger is not None:
             logger.wait_ready()
             if options.on_live is not None and logger.live_url:

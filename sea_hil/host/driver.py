@@ -73,6 +73,8 @@ class Driver:
         self.stall: StallWatchdog | None = None
         self.last_output: ControlOutput | None = None
         self.realtime_report: list[str] = []  # what the real-time settings did (real time only)
+        #: called with every cycle's output on the control thread (keep it cheap: no I/O)
+        self.on_output: Callable[[ControlOutput], None] | None = None
         self._bus_passive = False
         self._stats: RunStats | None = None
 
@@ -152,6 +154,8 @@ class Driver:
                                      t_sent - scheduled, overrun, exchange.feedback is None)
                 stats.add(timing, output)
                 self.last_output = output
+                if self.on_output is not None:
+                    self.on_output(output)
                 if self.logger is not None:
                     now_ns = self.clock.wall_ns()
                     for topic in PER_CYCLE_TOPICS:
