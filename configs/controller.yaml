@@ -11,13 +11,25 @@ safety:
   power_max: 0.25              # P_act^max, W (Sec. IV)
   dissipative_damping: 0.04    # Nm s/rad, D of the strictly dissipative mode (E_max = P_max = 0, K = 0)
   allow_unsafe_table1_combination: false
-torque_loop:                   # chosen with sea_hil.stability, docs/controller.md (kp 2, kd 0.01 is unstable)
-  kp: 3.5                      # Nm/Nm: torque-error bandwidth sqrt(k (1 + kp) / B) = 7.8 Hz
-  kd: 0.23                     # s: damps that motor/spring mode (and stays stable at D_max of eq. 19)
+  release:                     # the release-aware law (modulation: release_aware; docs/controller.md)
+    hold_torque_max: 0.0       # Nm; 0 = the largest hold the physical bound lets the reflex release within P_max
+    detection_counts: 1        # load encoder counts of motion towards the spring torque that mean "let go"
+    held_speed: 0.3            # rad/s: slower than this the load is held
+    min_torque: 0.03           # Nm: no reflex below this spring torque
+    reflex_kp: 10.0            # Nm/Nm: the reflex nulls the spring torque, tau_m = -kp tau - kd tau_dot ...
+    reflex_kd: 0.2             # s: ... clamped to the amplifier's torque
+    reflex_time: 0.06          # s, longest reflex (it ends once the spring torque is nulled)
+    allow_infeasible_hold: false
+torque_loop:                   # chosen with sea_hil.control.stability (docs/controller.md, "Default gains")
+  kp: 2.5                      # Nm/Nm: torque-error bandwidth sqrt(k (1 + kp) / B) = 6.9 Hz
+  kd: 0.20                     # s: damps the motor/spring mode (zeta >= 0.1 at D_max of eq. 19, 0.5 ms latency)
   feedforward_scale: 1.0       # 1 = the full feed-forward of eq. (11)
-  higher_derivatives: false    # the paper neglects q_dd, q_ddd (Sec. IV)
+  higher_derivatives: false    # no load jerk q_ddd in the feed-forward
+  load_acceleration: observer  # q_dd in (9) and its feed-forward from the momentum observer; "neglected"
+                               # is the paper's simplification: the load bounces (docs/controller.md)
 estimator:
-  velocity_cutoff: 100.0       # Hz; delay h/2 + h(1-a)/a = 2.7 ms at 200 Hz
+  velocity_cutoff: 200.0       # Hz; delay h/2 + h(1-a)/a = 2.5 ms at 200 Hz
+  observer_bandwidth: 20.0     # Hz, momentum observer of the load's external torque (q_dd for (9))
 monitor:
   window: 1.0                  # s, sliding window of the behaviour classifier
   tolerance: 5.0e-3            # J: quantisation of the balance at rest (1 count of each encoder)
@@ -28,3 +40,4 @@ monitor:
 stability_decay_rate: 1.5      # 1/s: every closed-loop mode decays at least this fast (time constant
                                # <= 0.67 s), at every operating point, the modulation's extremes
                                # included: spectral radius < exp(-1.5 h) = 0.9925 at 200 Hz, 0.9985 at 1 kHz
+stability_min_damping: 0.1     # and every loop mode (motor/spring, estimator, observer) damps with zeta >= 0.1

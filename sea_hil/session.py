@@ -21,7 +21,7 @@ import can
 from sea_hil.config.loading import dump_config
 from sea_hil.config.model import Config
 from sea_hil.config.scenario import Scenario
-from sea_hil.control.controller import ControlOutput
+from sea_hil.control.controller import ControlOutput, resolve_held
 from sea_hil.control.reference import ReferenceTrajectory
 from sea_hil.errors import BringupError
 from sea_hil.host.bus import BusSpec
@@ -121,6 +121,7 @@ def run_session(config: Config, scenario: Scenario, options: RunOptions) -> RunR
     from sea_hil.rig.virtual_rig import VirtualRig
 
     wall_start = time.monotonic()
+    scenario = resolve_held(scenario, config)  # a "held" start: the law in force's hold torque
     duration = options.duration if options.duration is not None else scenario.duration
     in_process = options.bus is None
     lockstep = options.lockstep and in_process

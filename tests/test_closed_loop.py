@@ -1,4 +1,4 @@
-"""Closed loop with the plant, lockstep, one-period transport delay: the paper's pull-and-release."""
+"""Closed loop with the plant, lockstep, with the command latencies the stability check covers."""
 
 import pytest
 from closed_loop_harness import run_scenario
@@ -44,19 +44,23 @@ def test_modulation_off_reaches_paper_magnitudes():
 DISSIPATIVE_TOLERANCE = 1e-3
 
 
-@pytest.mark.parametrize("delay", [0, 1])
-def test_strictly_dissipative_never_releases_power(delay):
+#: command latencies (s): none (the lockstep rig) and the longest the stability check covers
+LATENCIES = [0.0, load_config().rig.bus.command_latency]
+
+
+@pytest.mark.parametrize("latency", LATENCIES)
+def test_strictly_dissipative_never_releases_power(latency):
     cfg = load_config(overrides=["controller.safety.energy_max=0", "controller.safety.power_max=0"])
-    run = run_scenario(cfg, delay=delay)
+    run = run_scenario(cfg, latency=latency)
     assert all(o.K == 0.0 for o in run.outputs)
     assert max(tr.P_act for tr in run.truths) <= DISSIPATIVE_TOLERANCE  # W, every cycle (true power)
     assert min(tr.P_act for tr in run.truths) < -0.1, "the hand's work is absorbed"
 
 
-@pytest.mark.parametrize("delay", [0, 1])
-def test_energy_limit_holds_with_a_full_period_of_extra_delay(delay):
+@pytest.mark.parametrize("latency", LATENCIES)
+def test_energy_limit_holds_at_every_command_latency_checked(latency):
     cfg = load_config()
-    run = run_scenario(cfg, "paper-pull-release-4rad", delay=delay)
+    run = run_scenario(cfg, "paper-pull-release-4rad", latency=latency)
     E_max = cfg.controller.safety.energy_max
     assert all(o.E_p <= 1.02 * E_max for o in run.outputs)
     assert not any(o.active for o in run.outputs), "the monitor sees a passive actuator"

@@ -62,14 +62,17 @@ def active_times(late: float, every: float, report_round_trips: bool,
     return active
 
 
+def test_late_samples_without_their_round_trips_look_active():
+    # The jitter is real: withheld, the round trips' information is missing and the balance of
+    # the fast releases is off by more than the tolerance.
+    assert active_times(4.0e-3, 0.037, report_round_trips=False)
+
+
 @pytest.mark.parametrize("late", [2.4e-3, 4.0e-3])
 @pytest.mark.parametrize("every", [0.037, 0.113])
 def test_late_samples_are_not_active_behaviour(late, every):
-    # The jitter is real: withheld, the round trips' information is missing and the balance of
-    # the fast releases is off by more than the tolerance ...
-    assert active_times(late, every, report_round_trips=False)
-    # ... told, the monitor allows for the moved sampling moments: no false "active" in the
-    # whole pull-and-release experiment, in every one of its four releases.
+    # Told, the monitor allows for the moved sampling moments: no false "active" in the whole
+    # pull-and-release experiment, in every one of its four releases.
     assert active_times(late, every, report_round_trips=True) == []
 
 

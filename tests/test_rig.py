@@ -10,6 +10,7 @@ import pytest
 from conftest import feedback_echoes
 
 from sea_hil.config.loading import load_config, load_scenario, scenario_from_mapping
+from sea_hil.control.controller import resolve_held
 from sea_hil.protocol.codec import Codec, Endpoint
 from sea_hil.protocol.frames import (
     Ack,
@@ -48,7 +49,7 @@ class Host:
         self.bus = can.Bus(interface="virtual", channel=ch)
         self.rig_bus = can.Bus(interface="virtual", channel=ch)
         if isinstance(scenario, str):
-            sc = load_scenario(scenario)
+            sc = resolve_held(load_scenario(scenario), self.config)
             w = World(sc.config)
             if faults or scenario_over:
                 init = w.initial_state(self.config.rig)
@@ -500,7 +501,7 @@ def test_real_time_mode_answers_syncs():
     ch = f"test-rig-rt-{next(_channels)}"
     host_bus = can.Bus(interface="virtual", channel=ch)
     rig_bus = can.Bus(interface="virtual", channel=ch)
-    rig = VirtualRig(rig_bus, cfg, load_scenario("free-release"), lockstep=False)
+    rig = VirtualRig(rig_bus, cfg, resolve_held(load_scenario("free-release"), cfg), lockstep=False)
     ep = Endpoint(Codec(cfg.rig.bus.axis))
     rig.start()
     try:

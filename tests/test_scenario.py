@@ -9,6 +9,7 @@ import pytest
 
 from sea_hil.config.loading import list_scenarios, load_config, load_scenario, scenario_from_mapping
 from sea_hil.config.scenario import FaultKind
+from sea_hil.control.controller import resolve_held
 from sea_hil.control.reference import REGULATION, ReferenceTrajectory
 from sea_hil.errors import ConfigError
 from sea_hil.resources import CONFIG_DIR
@@ -26,8 +27,9 @@ def rig():
 def test_shipped_scenarios_load_and_fit_the_plant(rig):
     names = set(list_scenarios())
     assert names >= REQUIRED
+    config = load_config()
     for name in names:
-        sc = load_scenario(name)
+        sc = resolve_held(load_scenario(name), config)
         w = World(sc.config)
         w.check(rig)
         assert sc.duration > 0.0 and sc.name == name
@@ -86,9 +88,17 @@ def test_hand_moves_the_free_plant_without_jerks(rig):
 
 def test_free_release_starts_displaced_without_hand(rig):
     sc = load_scenario("free-release")
-    w = World(sc.config)
+    with pytest.raises(ConfigError, match=r"initial_state\.held"):  # the rig cannot know the law
+        World(sc.config).initial_state(rig)
+    config = load_config()
+    resolved = resolve_held(sc, config)
+    w = World(resolved.config)
     s = w.initial_state(rig)
     assert s.q != 0.0 and s.q_dot == 0.0
+    # held by the law in force: the spring torque K(e) e of (17) at e = -q
+    safety, K_nom = config.controller.safety, 0.5 * rig.plant.spring_stiffness
+    K = min(K_nom, 2 * safety.energy_max / s.q ** 2)
+    assert rig.plant.spring_stiffness * (s.theta - s.q) == pytest.approx(-K * s.q)
     for t in np.linspace(0.0, sc.duration, 50):
         assert w.external_torque(float(t), s.q, 0.3) == 0.0
 
@@ -162,7 +172,7 @@ def test_initial_spring_torque(rig):
     ({"duration": 1.0, "faults": [{"kind": "explode"}]}, "faults[0].kind", "not one of"),
     ({"duration": 1.0, "faults": [{"kind": "babble", "count": 10 ** 6}]}, "faults[0].count", "out of range"),
     ({"duration": 1.0, "initial_state": {"theta": 1.0, "spring_torque": 0.1}}, "initial_state.theta",
-     "not both"),
+     "give one of theta, spring_torque or held"),
 ])
 def test_bad_scenarios_name_file_key_and_range(data, key, text):
     with pytest.raises(ConfigError, match=text) as exc:

@@ -20,7 +20,8 @@ from sea_hil.errors import BringupError, BusError, ConfigError, LogError, Protoc
 
 #: verb -> (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
-    "experiment": ("sea_hil.cli.experiment", "reproduce the paper's Sec. IV experiment and write a report"),
+    "experiment": ("sea_hil.cli.experiment", "the paper's Sec. IV experiment (paper) or the release envelope "
+                   "(envelope), with a report"),
     "run": ("sea_hil.cli.run", "run a scenario with the safety controller and supervisor"),
     "sim": ("sea_hil.cli.sim", "run the virtual rig alone on a CAN bus"),
     "init": ("sea_hil.cli.init", "copy the default configs and scenarios into a folder for editing"),

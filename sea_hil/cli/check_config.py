@@ -1,11 +1,21 @@
-"""``sea-hil check-config``: validate the configs and print the closed-loop stability margin."""
+"""``sea-hil check-config``: validate the configs, print the closed-loop stability margin at every
+operating point and the impedance the loop really renders on the load."""
 
 from __future__ import annotations
 
 import argparse
+import math
 
 from sea_hil.cli.common import add_config_args, config_from_args
-from sea_hil.control.stability import analyse, check_stability, describe_mode
+from sea_hil.cli.terminal import wrapped_printer
+from sea_hil.config.model import Config
+from sea_hil.control.impedance import nominal_damping
+from sea_hil.control.stability import StabilityReport, analyse, check_stability, describe_mode
+
+#: the rendered impedance should be within this share of the commanded natural frequency ...
+RENDERED_FREQUENCY_TOLERANCE = 0.2
+#: ... with a damping ratio in this range
+RENDERED_DAMPING_RANGE = (0.7, 1.3)
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
@@ -14,21 +24,54 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
                         help="print every eigenvalue, not only the slowest 6")
 
 
+def commanded_impedance(config: Config) -> tuple[float, float]:
+    """(natural frequency Hz, damping ratio) of the nominal impedance K, D_bar on the load M."""
+    imp = config.controller.impedance
+    M = config.rig.plant.load_inertia
+    K = imp.nominal_stiffness_ratio * config.rig.plant.spring_stiffness
+    D = nominal_damping(K, M, imp.damping_ratio)
+    w = math.sqrt(K / M)
+    return w / (2.0 * math.pi), D / (2.0 * math.sqrt(K * M)) if K > 0 else 1.0
+
+
+def rendered_verdict(config: Config, report: StabilityReport) -> tuple[str, bool]:
+    """One line comparing the rendered with the commanded impedance, and whether it is close."""
+    f_c, z_c = commanded_impedance(config)
+    f_r, z_r = report.rendered_impedance()
+    off = (f_r - f_c) / f_c if f_c > 0 else math.nan
+    lo, hi = RENDERED_DAMPING_RANGE
+    close = abs(off) <= RENDERED_FREQUENCY_TOLERANCE and lo <= z_r <= hi
+    text = (f"rendered impedance on the load (nominal point): f_n {f_r:.2f} Hz, zeta {z_r:.2f}; "
+            f"commanded {f_c:.2f} Hz, zeta {z_c:.2f} ({off:+.0%} in frequency)")
+    return text, close
+
+
 def run(args: argparse.Namespace) -> int:
     config = config_from_args(args)  # ConfigError -> exit 2 in cli.main
+    say = wrapped_printer()
     report = analyse(config)
-    print(f"control rate {report.rate:g} Hz, stability_decay_rate "
-          f"{config.controller.stability_decay_rate:g} 1/s: margin {report.margin:.4f} "
-          f"(spectral radius must be < {1.0 - report.margin:.4f})")
-    print(f"delays: estimator {report.estimator_delay * 1e3:.2f} ms, "
-          f"transport {report.transport_delay * 1e3:.2f} ms "
-          f"(+ zero-order hold), current loop lag {report.current_lag * 1e3:.2f} ms")
+    say(f"control rate {report.rate:g} Hz, stability_decay_rate "
+        f"{config.controller.stability_decay_rate:g} 1/s: margin {report.margin:.4f} (every loop mode "
+        f"|lambda| < {1.0 - report.margin:.4f}, damping ratio >= {report.min_damping:g})")
+    say(f"delays: estimator {report.estimator_delay * 1e3:.2f} ms, command latency 0 to "
+        f"{report.transport_delay * 1e3:.2f} ms (rig.bus.command_latency; + zero-order hold), current "
+        f"loop lag {report.current_lag * 1e3:.2f} ms")
+    text, close = rendered_verdict(config, report)
+    say(text)
+    if not close:
+        lo, hi = RENDERED_DAMPING_RANGE
+        say(f"WARNING: the loop does not render the commanded impedance (wanted within "
+            f"{RENDERED_FREQUENCY_TOLERANCE:.0%} and zeta in [{lo:g}, {hi:g}]): e.g. "
+            "torque_loop.load_acceleration 'neglected' drops -D q_dd from the rate term (eq. 9)")
     for p in report.points:
         verdict = "ok" if p.ok else "UNSTABLE"
-        print(f"\n[{p.name}] K = {p.K:.4g} Nm/rad, D = {p.D:.4g} Nm s/rad: spectral radius {p.radius:.4f}, "
-              f"loop modes {p.loop_radius:.4f}, margin {1.0 - p.loop_radius:+.4f} -> {verdict}")
+        print()
+        say(f"[{p.name}] K = {p.K:.4g} Nm/rad, D = {p.D:.4g} Nm s/rad, worst at latency "
+            f"{p.latency * 1e3:.2f} ms: spectral radius {p.radius:.4f}, loop modes {p.loop_radius:.4f} "
+            f"(margin {1.0 - p.loop_radius:+.4f}), least loop damping {p.loop_damping:.3f} -> {verdict}")
         for m in p.modes if args.all_modes else p.modes[:6]:
-            print(f"    {describe_mode(m)}")
+            say(f"    {describe_mode(m)}")
     check_stability(config)  # raises ConfigError (exit 2) for an enforced unstable point
-    print("\nconfiguration accepted")
+    print()
+    say("configuration accepted")
     return 0

@@ -35,6 +35,7 @@ from sea_hil.cli.common import (
 )
 from sea_hil.cli.terminal import StatusLine
 from sea_hil.config.loading import load_scenario
+from sea_hil.control.controller import resolve_held
 from sea_hil.errors import ConfigError, RigError
 from sea_hil.host.bus import BusSpec
 from sea_hil.host.signals import stop_on_signals
@@ -71,7 +72,8 @@ def _status(rig: VirtualRig) -> str:
 def run(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     config_dir = getattr(args, "config_dir", CONFIG_DIR)
-    scenario = load_scenario(args.scenario or DEFAULT_SCENARIO, config_dir)
+    # a "held" start: the hold torque of the law in this config (a host with another law differs)
+    scenario = resolve_held(load_scenario(args.scenario or DEFAULT_SCENARIO, config_dir), config)
     bus_config = config.rig.bus
     note = ""
     if args.bus:

@@ -83,6 +83,10 @@ class BusConfig:
     timing_uncertainty: float = param(
         unit="s", ge=0.0, le=0.1,
         doc="how well the moment a new command takes effect at the amplifier is known (latency jitter)")
+    command_latency: float = param(
+        unit="s", ge=0.0, le=0.1,
+        doc="longest time from a sample to its command taking effect (Sync, feedback, compute, "
+            "AmpCommand); the stability check covers every latency from 0 to this")
     development_bus: str = param(
         doc="INTERFACE:CHANNEL that `sea-hil sim` serves when interface is virtual (a virtual bus is "
             "process-local: no other process could reach it)")
@@ -128,11 +132,44 @@ class TorqueLaw(enum.Enum):
     INTRINSIC = "intrinsic"  # K = k special case, eqs. (13)-(15)
 
 
+class LoadAcceleration(enum.Enum):
+    """Which estimate of the load acceleration the torque loop (9) uses."""
+
+    OBSERVER = "observer"  # (tau + tau_ext estimate) / M, momentum observer: no differentiation
+    DIFFERENCE = "difference"  # the estimator's filtered second difference of q
+    NEGLECTED = "neglected"  # q_dd = 0: the paper's simplification (Sec. IV)
+
+
 class SafetyMode(enum.Enum):
     """Impedance modulation of Sec. III-C (Table I)."""
 
     OFF = "off"  # nominal K and D, no modulation (paper's first experiment)
     ON = "on"  # eqs. (16)-(19) with E_max and P_max
+    RELEASE_AWARE = "release_aware"  # (16)-(19) + a hold-torque cap + a release reflex (docs/controller.md)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReleaseConfig:
+    """The release-aware law: a hold-torque cap from the physical bound and a release reflex."""
+
+    hold_torque_max: float = param(
+        0.0, unit="Nm", ge=0.0, le=100.0,
+        doc="cap on |tau*| while held; 0 = the largest hold the physical bound lets the reflex release "
+            "within P_max (sea_hil.safety.release_bound), at the reflex's detection delay")
+    detection_counts: int = param(
+        1, unit="counts", ge=1, le=100,
+        doc="load encoder counts of motion towards the spring torque, after being held, that mean released")
+    held_speed: float = param(0.3, unit="rad/s", gt=0.0, le=100.0,
+                              doc="below this load speed the load is held")
+    min_torque: float = param(0.03, unit="Nm", ge=0.0, le=100.0,
+                              doc="no reflex below this spring torque (nothing to release)")
+    reflex_kp: float = param(10.0, unit="Nm/Nm", ge=0.0, le=1000.0,
+                             doc="reflex: tau_m = -reflex_kp tau - reflex_kd tau_dot, amplifier-clamped")
+    reflex_kd: float = param(0.2, unit="s", ge=0.0, le=10.0, doc="reflex torque-rate gain")
+    reflex_time: float = param(0.06, unit="s", gt=0.0, le=1.0,
+                               doc="longest reflex; it ends earlier once the spring torque is nulled")
+    allow_infeasible_hold: bool = param(
+        False, doc="UNSAFE: accept a hold_torque_max the physical bound says cannot be released within P_max")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -148,7 +185,8 @@ class ImpedanceConfig:
 class SafetyConfig:
     """Energy and power limits of eqs. (16)-(19) and Table I."""
 
-    modulation: SafetyMode = param(doc="on: eqs. (16)-(19); off: nominal K and D (first experiment)")
+    modulation: SafetyMode = param(doc="on: eqs. (16)-(19); off: nominal K and D (first experiment); "
+                                       "release_aware: (16)-(19), a hold-torque cap and a release reflex")
     energy_max: float = param(unit="J", ge=0.0, le=100.0, doc="E_p^max")
     power_max: float = param(unit="W", ge=0.0, le=1000.0, doc="P_act^max")
     dissipative_damping: float = param(
@@ -157,6 +195,7 @@ class SafetyConfig:
     )
     allow_unsafe_table1_combination: bool = param(False,
                                                   doc="UNSAFE: accept the undesirable cells of Table I")
+    release: ReleaseConfig = param(doc="the release-aware law (used with modulation: release_aware)")
 
     def validate(self, source: str, prefix: str) -> None:
         """Reject the 'undesirable' cells of Table I unless explicitly allowed."""
@@ -182,7 +221,13 @@ class TorqueLoopConfig:
     kp: float = param(unit="Nm/Nm", ge=0.0, le=100.0, doc="proportional torque gain of (9)")
     kd: float = param(unit="s", ge=0.0, le=1.0, doc="torque-rate gain of (9)")
     feedforward_scale: float = param(unit="-", ge=0.0, le=1.0, doc="scales tau_ff (1 = eq. 11)")
-    higher_derivatives: bool = param(doc="use estimated q_dd, q_ddd in (11)/(14)")
+    higher_derivatives: bool = param(doc="also the estimated load jerk q_ddd (filtered difference) in the "
+                                         "feed-forward (11)/(14)")
+    load_acceleration: LoadAcceleration = param(
+        LoadAcceleration.OBSERVER,
+        doc="q_dd in the rate term of (9), tau*_dot = K e_dot + D (q*_dd - q_dd), and in the feed-forward: "
+            "observer (momentum observer, estimator.observer_bandwidth), difference (filtered second "
+            "difference) or neglected (q_dd = 0, the paper's Sec. IV)")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -190,6 +235,10 @@ class EstimatorConfig:
     """Velocity estimation from encoder counts."""
 
     velocity_cutoff: float = param(unit="Hz", gt=0.0, doc="first-order low-pass after backward difference")
+    observer_bandwidth: float = param(
+        20.0, unit="Hz", gt=0.0, le=1000.0,
+        doc="momentum observer of the load's external torque (hand, contact, friction): q_dd = (tau + "
+            "tau_ext) / M for the torque loop's rate term")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -214,6 +263,9 @@ class ControllerConfig:
     stability_decay_rate: float = param(
         unit="1/s", ge=0.0, le=1000.0,
         doc="every closed-loop mode must decay at least this fast: spectral radius < exp(-rate h)")
+    stability_min_damping: float = param(
+        0.1, unit="-", ge=0.0, le=1.0,
+        doc="every loop mode (not the rendered impedance) must have at least this damping ratio")
 
 
 # --------------------------------------------------------------------- supervisor.yaml

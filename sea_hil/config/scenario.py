@@ -25,6 +25,7 @@ Pure: no file is read here.  Units: s, rad, rad/s, Nm, Nm/rad, Nm s/rad.
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import math
 from dataclasses import dataclass
@@ -45,11 +46,16 @@ class InitialState:
     theta_dot: float = param(0.0, unit="rad/s", ge=-1000.0, le=1000.0)
     spring_torque: float | None = param(None, unit="Nm", ge=-100.0, le=100.0,
                                         doc="initial k (theta - q); alternative to theta")
+    held: bool = param(False, doc="the spring torque the controller's law in force renders at q, as "
+                                  "if a hand had held the load there until t = 0; alternative to theta")
 
     def validate(self, source: str, prefix: str) -> None:
-        if self.theta is not None and self.spring_torque is not None:
-            raise ConfigError(source, f"{prefix}.theta/spring_torque" if prefix else "theta/spring_torque",
-                              "give theta or spring_torque, not both")
+        given = [name for name in ("theta", "spring_torque") if getattr(self, name) is not None]
+        if self.held:
+            given.append("held")
+        if len(given) > 1:
+            raise ConfigError(source, f"{prefix}.{'/'.join(given)}" if prefix else "/".join(given),
+                              "give one of theta, spring_torque or held")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -281,6 +287,11 @@ class Scenario:
         self.source = source
         self.duration = config.duration
         self.faults: tuple[FaultSpec, ...] = config.faults
+
+    def with_spring_torque(self, spring_torque: float) -> Scenario:
+        """The same scenario starting with this spring torque (Nm): how a ``held`` start is resolved."""
+        initial = dataclasses.replace(self.config.initial_state, held=False, spring_torque=spring_torque)
+        return Scenario(self.name, dataclasses.replace(self.config, initial_state=initial), self.source)
 
     def release_times(self) -> list[float]:
         """When the scenario's hand lets go of the load (s)."""

@@ -15,10 +15,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from sea_hil.config.model import Config, SafetyMode
+from sea_hil.config.model import Config, LoadAcceleration, SafetyMode
+from sea_hil.config.scenario import Scenario
 from sea_hil.control.estimator import StateEstimator
-from sea_hil.control.impedance import ImpedanceLaw, virtual_energy
-from sea_hil.control.reference import REGULATION, Reference
+from sea_hil.control.impedance import MODE_REFLEX, ImpedanceLaw, virtual_energy
+from sea_hil.control.reference import REGULATION, Reference, ReferenceTrajectory
+from sea_hil.control.release import ReleaseReflex, hold_torque_cap
 from sea_hil.control.stability import check_stability
 from sea_hil.control.torque_loop import TorqueController
 from sea_hil.safety.energy_monitor import ACTIVE, EnergyMonitor, storage
@@ -90,16 +92,20 @@ class SafetyController:
         rig = config.rig
         ctrl = config.controller
         self._higher = ctrl.torque_loop.higher_derivatives
+        self._load_acceleration = ctrl.torque_loop.load_acceleration
         self._M = rig.plant.load_inertia
         self._B = rig.plant.motor_inertia
         self._k = rig.plant.spring_stiffness
-        self.estimator = StateEstimator(rig, ctrl.estimator, self._higher)
-        self.impedance = ImpedanceLaw(rig, ctrl, config.supervisor.category1_damping)
+        self.estimator = StateEstimator(
+            rig, ctrl.estimator, self._higher or self._load_acceleration is LoadAcceleration.DIFFERENCE)
+        self.hold_cap = hold_torque_cap(config)  # inf unless release_aware (ConfigError if infeasible)
+        self.impedance = ImpedanceLaw(rig, ctrl, config.supervisor.category1_damping, self.hold_cap.torque)
+        self.reflex = ReleaseReflex(config) if ctrl.safety.modulation is SafetyMode.RELEASE_AWARE else None
         self.torque = TorqueController(rig, ctrl)
         self.monitor = EnergyMonitor(rig, ctrl.monitor)
         self._period = rig.period
         self._lag = rig.amplifier.current_time_constant
-        modulated = ctrl.safety.modulation is SafetyMode.ON
+        modulated = ctrl.safety.modulation is not SafetyMode.OFF
         self._energy_max = ctrl.safety.energy_max if modulated else math.nan
         self._power_max = ctrl.safety.power_max if modulated else math.nan
         self._last_valid_t: float | None = None  # s, time of the last valid sample
@@ -123,6 +129,8 @@ class SafetyController:
         """Back to the state after construction (no history, no energy integrals)."""
         self.estimator.reset()
         self.monitor.reset()
+        if self.reflex is not None:
+            self.reflex.reset()
         self._tau_m_applied = self._tau_m_before = 0.0
         self._last_valid_t = None
 
@@ -138,17 +146,25 @@ class SafetyController:
         q, theta, q_dot, theta_dot = est.q, est.theta, est.q_dot, est.theta_dot
         tau, tau_dot = est.tau, est.tau_dot
         ref = REGULATION if stop else sample.reference
-        q_ddot = est.q_ddot if self._higher else 0.0
+        q_ddot = est.load_acceleration(self._load_acceleration)
         q_dddot = est.q_dddot if self._higher else 0.0
         e = ref.q - q
         e_dot = ref.q_dot - q_dot
         e_ddot = ref.q_ddot - q_ddot
         e_dddot = ref.q_dddot - q_dddot
 
-        K, D, D_bar, e_lim, p_lim, mode = self.impedance.gains(e, e_dot, stop)
-        tau_ref, tau_ff, tau_m_req = self.torque.command(
-            K, D, e, e_dot, e_ddot, e_dddot, q_ddot, tau, tau_dot,
-            ref.q_ddot, ref.q_dddot, ref.q_ddddot, self._M)
+        reflex = self.reflex
+        if reflex is not None and not stop and (
+                reflex.update(sample.t, q, q_dot, tau, tau_dot) if sample.valid else reflex.active):
+            # released: render a free load (K = D = 0) and null the spring (control/release.py)
+            K = D = D_bar = 0.0
+            e_lim, p_lim, mode = True, True, MODE_REFLEX
+            tau_ref, tau_ff, tau_m_req = 0.0, 0.0, reflex.torque(tau, tau_dot)
+        else:
+            K, D, D_bar, e_lim, p_lim, mode = self.impedance.gains(e, e_dot, stop)
+            tau_ref, tau_ff, tau_m_req = self.torque.command(
+                K, D, e, e_dot, e_ddot, e_dddot, q_ddot, tau, tau_dot,
+                ref.q_ddot, ref.q_dddot, ref.q_ddddot, self._M)
         current, tau_m, saturated = self.torque.current(tau_m_req)
 
         applied = self._tau_m_applied + self._old_share(sample.latency) * (
@@ -171,3 +187,22 @@ class SafetyController:
             q_ddot=q_ddot, tau_ff=tau_ff, balance=mon.balance(),
             tau_m_applied=applied, energy_max=self._energy_max, power_max=self._power_max,
         )
+
+
+def held_spring_torque(config: Config, scenario: Scenario) -> float:
+    """Spring torque (Nm) the law in force renders with the load held still at the scenario's
+    initial q: ``tau* = K e`` with ``e = q*(0) - q`` (cap and energy limit included)."""
+    q = scenario.config.initial_state.q
+    e = ReferenceTrajectory(scenario.config.reference)(0.0).q - q
+    law = ImpedanceLaw(config.rig, config.controller, config.supervisor.category1_damping,
+                       hold_torque_cap(config).torque)
+    K = law.gains(e, 0.0, False)[0]
+    return K * e
+
+
+def resolve_held(scenario: Scenario, config: Config) -> Scenario:
+    """A scenario whose ``initial_state.held`` is replaced by the spring torque the law in force
+    holds there (:func:`held_spring_torque`); other scenarios unchanged."""
+    if not scenario.config.initial_state.held:
+        return scenario
+    return scenario.with_spring_torque(held_spring_torque(config, scenario))

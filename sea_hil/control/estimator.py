@@ -18,15 +18,26 @@ Higher derivatives (only with ``torque_loop.higher_derivatives``): the load acce
 are the same difference + low-pass applied to the filtered velocity and acceleration. Each stage
 adds ``h/2 + h (1 - a)/a`` of delay and multiplies the encoder quantisation noise by ~``a/h``.
 
+Load acceleration for the torque loop's rate term (:attr:`StateEstimator.q_ddot_observed`): a
+momentum observer of the torque acting on the load from outside (hand, contact, friction),
+``M q_ddot = tau + tau_ext``, with bandwidth ``estimator.observer_bandwidth`` (K_O, 1/s)::
+
+    S[n] = S[n-1] + dt (tau[n-1] + r[n-1]),     r[n] = K_O (M q_dot[n] - S[n])
+    q_ddot = (tau[n] + r[n]) / M
+
+``r`` follows ``tau_ext`` through a first-order lag of time constant 1/K_O; nothing is
+differentiated twice, so the estimate is the measured spring torque over the inertia where the
+load moves freely (``r`` ~ 0) and 0 where a hand holds it (``r`` ~ -tau).
+
 A missing sample (``update(..., valid=False)``) is bridged: positions are extrapolated with the
-last velocity, rates are held.
+last velocity, rates are held, the observer integrates its model.
 """
 
 from __future__ import annotations
 
 import math
 
-from sea_hil.config.model import EstimatorConfig, RigConfig
+from sea_hil.config.model import EstimatorConfig, LoadAcceleration, RigConfig
 from sea_hil.protocol.units import EncoderScale
 
 
@@ -45,29 +56,38 @@ class StateEstimator:
     """q, theta (rad), tau (Nm), q_dot, theta_dot (rad/s), q_ddot (rad/s^2), q_dddot (rad/s^3)."""
 
     __slots__ = (
+        "_M",
         "_a",
         "_first",
         "_h",
         "_higher",
         "_k",
+        "_ko",
         "_scale",
         "_w",
+        "momentum_integral",
         "q",
         "q_dddot",
         "q_ddot",
         "q_dot",
         "tau",
         "tau_dot",
+        "tau_ext",
         "theta",
         "theta_dot",
     )
+
+    #: names of :meth:`memory`, in order (the linear stability model perturbs each)
+    MEMORY = ("q", "theta", "q_dot", "theta_dot", "q_ddot", "q_dddot", "momentum_integral", "tau_ext")
 
     def __init__(self, rig: RigConfig, estimator: EstimatorConfig, higher_derivatives: bool) -> None:
         self._scale = EncoderScale.from_rig(rig)
         self._h = rig.period
         self._k = rig.plant.spring_stiffness
+        self._M = rig.plant.load_inertia
         self._a = smoothing_factor(estimator.velocity_cutoff, self._h)
         self._w = 2.0 * math.pi * estimator.velocity_cutoff  # rad/s
+        self._ko = 2.0 * math.pi * estimator.observer_bandwidth  # 1/s
         self._higher = higher_derivatives
         self.reset()
 
@@ -77,6 +97,32 @@ class StateEstimator:
         self.q = self.theta = self.tau = 0.0
         self.q_dot = self.theta_dot = self.tau_dot = 0.0
         self.q_ddot = self.q_dddot = 0.0
+        self.momentum_integral = 0.0  # S, N m s
+        self.tau_ext = 0.0  # r: estimated external torque on the load, Nm
+
+    @property
+    def q_ddot_observed(self) -> float:
+        """Load acceleration (rad/s^2) from the momentum observer: ``(tau + tau_ext) / M``."""
+        return (self.tau + self.tau_ext) / self._M
+
+    def load_acceleration(self, kind: LoadAcceleration) -> float:
+        """The load acceleration (rad/s^2) the torque loop uses (``torque_loop.load_acceleration``;
+        ``difference`` needs the estimator built with higher derivatives)."""
+        if kind is LoadAcceleration.OBSERVER:
+            return self.q_ddot_observed
+        if kind is LoadAcceleration.DIFFERENCE:
+            return self.q_ddot
+        return 0.0
+
+    @staticmethod
+    def memory_in_use(higher_derivatives: bool, kind: LoadAcceleration) -> tuple[int, ...]:
+        """Indices of :data:`MEMORY` the control law depends on (the others are held constant)."""
+        used = [0, 1, 2, 3]
+        if higher_derivatives:
+            used += [4, 5]
+        if kind is LoadAcceleration.OBSERVER:
+            used += [6, 7]
+        return tuple(used)
 
     def update_counts(self, motor_counts: int, load_counts: int, valid: bool = True,
                       dt: float | None = None) -> None:
@@ -91,6 +137,7 @@ class StateEstimator:
         h = self._h
         if not valid:
             if not self._first:
+                self.momentum_integral += h * (self.tau + self.tau_ext)
                 self.q += self.q_dot * h
                 self.theta += self.theta_dot * h
                 self.tau = self._k * (self.theta - self.q)
@@ -99,6 +146,7 @@ class StateEstimator:
             self._first = False
             self.q, self.theta = q, theta
             self.tau = self._k * (theta - q)
+            self.momentum_integral = self._M * self.q_dot
             return
         if dt is None or dt == h:
             a = self._a
@@ -111,20 +159,23 @@ class StateEstimator:
             q_ddot = self.q_ddot + a * ((q_dot - self.q_dot) / h - self.q_ddot)
             self.q_dddot += a * ((q_ddot - self.q_ddot) / h - self.q_dddot)
             self.q_ddot = q_ddot
+        self.momentum_integral += h * (self.tau + self.tau_ext)  # the previous sample's torques
         self.q, self.theta = q, theta
         self.q_dot, self.theta_dot = q_dot, theta_dot
         self.tau = self._k * (theta - q)
         self.tau_dot = self._k * (theta_dot - q_dot)
+        self.tau_ext = self._ko * (self._M * q_dot - self.momentum_integral)
 
-    def state(self) -> tuple[float, float, float, float, float, float]:
-        """(q, theta, q_dot, theta_dot, q_ddot, q_dddot): the estimator's memory."""
-        return self.q, self.theta, self.q_dot, self.theta_dot, self.q_ddot, self.q_dddot
+    def memory(self) -> tuple[float, ...]:
+        """The estimator's memory, in the order of :data:`MEMORY`."""
+        return (self.q, self.theta, self.q_dot, self.theta_dot, self.q_ddot, self.q_dddot,
+                self.momentum_integral, self.tau_ext)
 
-    def set_state(self, q: float, theta: float, q_dot: float, theta_dot: float,
-                  q_ddot: float = 0.0, q_dddot: float = 0.0) -> None:
-        """Set the memory (as after a valid sample); used by the linear stability model."""
+    def set_memory(self, values: tuple[float, ...] | list[float]) -> None:
+        """Set the memory (as after a valid sample), in the order of :data:`MEMORY`; used by the
+        linear stability model."""
         self._first = False
-        self.q, self.theta, self.q_dot, self.theta_dot = q, theta, q_dot, theta_dot
-        self.q_ddot, self.q_dddot = q_ddot, q_dddot
-        self.tau = self._k * (theta - q)
-        self.tau_dot = self._k * (theta_dot - q_dot)
+        (self.q, self.theta, self.q_dot, self.theta_dot, self.q_ddot, self.q_dddot,
+         self.momentum_integral, self.tau_ext) = values
+        self.tau = self._k * (self.theta - self.q)
+        self.tau_dot = self._k * (self.theta_dot - self.q_dot)

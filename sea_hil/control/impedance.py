@@ -28,6 +28,7 @@ MODE_OFF = "off"
 MODE_PASSIVE = "passive"
 MODE_DISSIPATIVE = "dissipative"
 MODE_STOP = "stop"
+MODE_REFLEX = "reflex"  # the release-aware law's release reflex (control/release.py)
 
 
 def impedance_torque(K: float, D: float, e: float, e_dot: float, M: float, q_ref_ddot: float) -> float:
@@ -78,9 +79,11 @@ class ImpedanceLaw:
     """K, D and tau* per cycle from the config (modes of Table I, stop, off)."""
 
     __slots__ = ("D_bar_nominal", "D_dissipative", "D_stop", "E_max", "K_nominal", "M", "P_max",
-                 "mode", "zeta")
+                 "hold_cap", "mode", "zeta")
 
-    def __init__(self, rig: RigConfig, controller: ControllerConfig, stop_damping: float) -> None:
+    def __init__(self, rig: RigConfig, controller: ControllerConfig, stop_damping: float,
+                 hold_cap: float = math.inf) -> None:
+        """``hold_cap`` (Nm): the release-aware law's cap on ``|K e|`` (inf = none)."""
         k = rig.plant.spring_stiffness
         self.M = rig.plant.load_inertia
         self.zeta = controller.impedance.damping_ratio
@@ -91,6 +94,7 @@ class ImpedanceLaw:
         self.P_max = safety.power_max
         self.D_dissipative = safety.dissipative_damping
         self.D_stop = stop_damping
+        self.hold_cap = hold_cap
         if safety.modulation is SafetyMode.OFF:
             self.mode = MODE_OFF
         elif self.E_max == 0.0 and self.P_max == 0.0:
@@ -112,6 +116,8 @@ class ImpedanceLaw:
             # configured safety.dissipative_damping makes the port really absorb.
             return 0.0, self.D_dissipative, 0.0, True, False, MODE_DISSIPATIVE
         K, e_lim = limited_stiffness(e, self.K_nominal, self.E_max)
+        if K * abs(e) > self.hold_cap:  # release-aware: the hold torque the bound allows
+            K, e_lim = self.hold_cap / abs(e), True
         D_bar = nominal_damping(K, self.M, self.zeta)
         D, p_lim = limited_damping(e, e_dot, K, D_bar, self.P_max)
         return K, D, D_bar, e_lim, p_lim, MODE_PASSIVE

@@ -7,8 +7,9 @@ Linear model, one control period ``h = 1 / rig.control_rate``, state at the samp
 * plant: eqs. (3)-(4) and the first-order current loop (``amplifier.current_time_constant``,
   omitted when 0), discretised exactly with a zero-order hold.  Friction is left out: it is
   passive, and a frictionless rig is the least damped case;
-* transport delay: the current computed from sample n is applied during the *next* period, so
-  ``u_prev`` (the command acting now) is a state;
+* latency: the current computed from sample n takes effect ``d`` after it, so the previous one
+  (``u_prev``, a state) acts for the first ``d`` of each period; every ``d`` in
+  ``[0, rig.bus.command_latency]`` is checked (0: the lockstep rig; a CAN bus ~0.45 ms);
 * estimator: the real :class:`~sea_hil.estimator.StateEstimator` (backward difference + low-pass,
   optional higher derivatives), linear in its memory and the sample;
 * control law: the real :meth:`~sea_hil.torque_control.TorqueController.command` for fixed K, D
@@ -27,7 +28,9 @@ for the time-varying loop; the closed-loop tests cover the transitions.
 
 Criterion: every mode must have ``|lambda| < 1 - margin`` with ``margin = 1 - exp(-sigma h)`` for
 ``sigma = controller.stability_decay_rate`` (a rate-independent minimum decay rate, 1/s: the same
-continuous-time pole is closer to |lambda| = 1 at a higher rate), except the two
+continuous-time pole is closer to |lambda| = 1 at a higher rate) and a damping ratio of at least
+``controller.stability_min_damping`` (a lightly damped loop mode rings at every disturbance even
+when it decays fast enough), except the two
 *rendered-impedance* modes (the pair of eigenvalues nearest to ``exp(s h)`` for the roots s of
 ``M s^2 + D s + K``): they are the behaviour asked for -- slow by design when K is small, a free
 load (``|lambda| = 1``) when K = 0 -- and may be as slow as that ideal impedance plus a quarter of
@@ -43,9 +46,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sea_hil.config.model import Config, SafetyMode, TorqueLaw
+from sea_hil.config.model import Config, LoadAcceleration, SafetyMode, TorqueLaw
 from sea_hil.control.estimator import StateEstimator, velocity_delay
 from sea_hil.control.impedance import max_modulated_damping, nominal_damping
+from sea_hil.control.release import ReleaseReflex
 from sea_hil.control.torque_loop import TorqueController
 from sea_hil.errors import ConfigError
 from sea_hil.model import linear_model, zero_order_hold
@@ -56,6 +60,7 @@ RENDERED_TOLERANCE = 1e-6
 #: keys whose values set the loop gains (named in the error message)
 GAIN_KEYS = ("torque_loop.kp", "torque_loop.kd", "torque_loop.feedforward_scale",
              "torque_loop.higher_derivatives", "estimator.velocity_cutoff",
+             "torque_loop.load_acceleration", "estimator.observer_bandwidth",
              "impedance.nominal_stiffness_ratio", "impedance.damping_ratio", "rig.control_rate")
 
 
@@ -78,9 +83,21 @@ class OperatingPoint:
     name: str
     K: float
     D: float
-    modes: tuple[Mode, ...]
+    modes: tuple[Mode, ...]  # at the checked latency that is worst for this point
     limit: float  # 1 - margin
     offending: Mode | None
+    latency: float = 0.0  # s, the command latency ``modes`` are for
+    min_damping: float = 0.0  # damping ratio every loop mode must reach (-)
+
+    @property
+    def rendered(self) -> tuple[Mode, ...]:
+        """The two rendered-impedance modes."""
+        return tuple(m for m in self.modes if m.rendered)
+
+    @property
+    def loop_damping(self) -> float:
+        """Smallest damping ratio over the loop modes (not the rendered impedance) (-)."""
+        return min((m.damping for m in self.modes if not m.rendered and m.magnitude > 1e-9), default=1.0)
 
     @property
     def radius(self) -> float:
@@ -104,13 +121,26 @@ class StabilityReport:
     rate: float  # Hz
     margin: float
     estimator_delay: float  # s
-    transport_delay: float  # s
+    transport_delay: float  # s, the longest command latency checked (rig.bus.command_latency)
     current_lag: float  # s
     points: tuple[OperatingPoint, ...]
+    min_damping: float = 0.0  # controller.stability_min_damping
 
     @property
     def ok(self) -> bool:
         return all(p.ok for p in self.points)
+
+    def rendered_impedance(self) -> tuple[float, float]:
+        """(natural frequency Hz, damping ratio) of the impedance rendered on the load at the
+        nominal point: of its two closed-loop modes taken as one ``s^2 + 2 zeta w s + w^2``."""
+        modes = self.points[0].rendered
+        if len(modes) != 2:
+            return math.nan, math.nan
+        s1, s2 = (cmath.log(m.eigenvalue) * self.rate for m in modes)
+        w = math.sqrt(abs((s1 * s2).real))
+        if w == 0.0:
+            return 0.0, 1.0
+        return w / (2.0 * math.pi), -(s1 + s2).real / (2.0 * w)
 
 
 def _plant_matrices(config: Config) -> tuple[np.ndarray, np.ndarray, list[str]]:
@@ -125,24 +155,33 @@ def _plant_matrices(config: Config) -> tuple[np.ndarray, np.ndarray, list[str]]:
     return A[:n, :n], Bu[:n, 0], groups
 
 
+def _estimator_setup(config: Config) -> tuple[bool, tuple[int, ...]]:
+    """(estimator built with higher derivatives, indices of its memory the law depends on)."""
+    loop = config.controller.torque_loop
+    higher = loop.higher_derivatives or loop.load_acceleration is LoadAcceleration.DIFFERENCE
+    return higher, StateEstimator.memory_in_use(higher, loop.load_acceleration)
+
+
 def _estimator_maps(config: Config) -> tuple[np.ndarray, np.ndarray]:
-    """(Fe, Fy): est_new = Fe est_prev + Fy [theta, q], read off the real estimator."""
-    ctrl = config.controller
-    higher = ctrl.torque_loop.higher_derivatives
-    ne = 6 if higher else 4
-    est = StateEstimator(config.rig, ctrl.estimator, higher)
+    """(Fe, Fy): est_new = Fe est_prev + Fy [theta, q], read off the real estimator (the memory it
+    uses: positions, velocities, and the higher derivatives and the observer where enabled)."""
+    higher, used = _estimator_setup(config)
+    ne = len(used)
+    est = StateEstimator(config.rig, config.controller.estimator, higher)
+    size = len(StateEstimator.MEMORY)
     Fe = np.zeros((ne, ne))
     Fy = np.zeros((ne, 2))
     for j in range(ne + 2):
-        prev = [0.0] * 6
+        prev = [0.0] * size
         sample = [0.0, 0.0]
         if j < ne:
-            prev[j] = 1.0
+            prev[used[j]] = 1.0
         else:
             sample[j - ne] = 1.0
-        est.set_state(*prev)
+        est.set_memory(prev)
         est.update(sample[0], sample[1])
-        col = np.array(est.state()[:ne])
+        memory = est.memory()
+        col = np.array([memory[i] for i in used])
         if j < ne:
             Fe[:, j] = col
         else:
@@ -150,43 +189,72 @@ def _estimator_maps(config: Config) -> tuple[np.ndarray, np.ndarray]:
     return Fe, Fy
 
 
-def _law_row(config: Config, K: float, D: float, ne: int) -> np.ndarray:
-    """Row g: current (A) = g @ est_new, from the real torque controller in regulation."""
+#: the operating point of the release-aware law's reflex (its own law, control/release.py)
+REFLEX_POINT = "release reflex"
+
+
+def _law_row(config: Config, K: float, D: float, ne: int, reflex: bool = False) -> np.ndarray:
+    """Row g: current (A) = g @ est_new, from the real estimator and torque controller in regulation
+    (or the release reflex's law, unclamped)."""
     rig, ctrl = config.rig, config.controller
     torque = TorqueController(rig, ctrl)
-    k, M = rig.plant.spring_stiffness, rig.plant.load_inertia
+    release = ReleaseReflex(config)
+    higher, used = _estimator_setup(config)
+    est = StateEstimator(rig, ctrl.estimator, higher)
+    M = rig.plant.load_inertia
     g = np.zeros(ne)
     for j in range(ne):
-        x = [0.0] * 6
-        x[j] = 1.0
-        q, theta, q_dot, theta_dot, q_ddot, q_dddot = x
-        _ref, _ff, tau_m = torque.command(
-            K, D, -q, -q_dot, -q_ddot, -q_dddot, q_ddot, k * (theta - q), k * (theta_dot - q_dot),
-            0.0, 0.0, 0.0, M)
+        memory = [0.0] * len(StateEstimator.MEMORY)
+        memory[used[j]] = 1.0
+        est.set_memory(memory)
+        q_ddot = est.load_acceleration(ctrl.torque_loop.load_acceleration)
+        q_dddot = est.q_dddot if ctrl.torque_loop.higher_derivatives else 0.0
+        if reflex:
+            tau_m = release.torque(est.tau, est.tau_dot)
+        else:
+            _ref, _ff, tau_m = torque.command(
+                K, D, -est.q, -est.q_dot, -q_ddot, -q_dddot, q_ddot, est.tau, est.tau_dot,
+                0.0, 0.0, 0.0, M)
         g[j] = tau_m * torque.amps_per_nm
     return g
 
 
-def closed_loop(config: Config, K: float, D: float) -> tuple[np.ndarray, list[str]]:
-    """Closed-loop transition matrix over one period at fixed (K, D), and each state's group."""
+def closed_loop(config: Config, K: float, D: float, latency: float | None = None,
+                reflex: bool = False) -> tuple[np.ndarray, list[str]]:
+    """Closed-loop transition matrix over one period at fixed (K, D), and each state's group.
+
+    ``latency`` (s, default ``rig.bus.command_latency``): the command computed from a sample takes
+    effect that long after it; until then the previous one acts.  State ``[x, u_prev, est]``.
+    """
     h = config.rig.period
+    d = config.rig.bus.command_latency if latency is None else min(max(latency, 0.0), h)
     A, b, groups = _plant_matrices(config)
-    Ad, bd = zero_order_hold(A, b, h)
+    Ad, _ = zero_order_hold(A, b, h)
+    Phi_rest, Gamma_rest = zero_order_hold(A, b, h - d)
+    _, Gamma_d = zero_order_hold(A, b, d)
+    b_old = Phi_rest @ Gamma_d  # the previous command, acting over [0, d)
+    b_new = Gamma_rest  # this sample's command, over [d, h)
     Fe, Fy = _estimator_maps(config)
     nx, ne = Ad.shape[0], Fe.shape[0]
-    g = _law_row(config, K, D, ne)
+    g = _law_row(config, K, D, ne, reflex)
     C = np.zeros((2, nx))
     C[0, 0] = 1.0  # theta
     C[1, 2] = 1.0  # q
+    u_from_x = g @ Fy @ C  # this sample's command from the plant state ...
+    u_from_est = g @ Fe  # ... and from the estimator's memory
     n = nx + 1 + ne
     Acl = np.zeros((n, n))
-    Acl[:nx, :nx] = Ad
-    Acl[:nx, nx] = bd
-    Acl[nx, :nx] = g @ Fy @ C
-    Acl[nx, nx + 1:] = g @ Fe
+    Acl[:nx, :nx] = Ad + np.outer(b_new, u_from_x)
+    Acl[:nx, nx] = b_old
+    Acl[:nx, nx + 1:] = np.outer(b_new, u_from_est)
+    Acl[nx, :nx] = u_from_x
+    Acl[nx, nx + 1:] = u_from_est
     Acl[nx + 1:, :nx] = Fy @ C
     Acl[nx + 1:, nx + 1:] = Fe
-    return Acl, [*groups, "transport delay"] + ["estimator"] * ne
+    _higher, used = _estimator_setup(config)
+    observer = ("momentum_integral", "tau_ext")
+    memory_groups = ["observer" if StateEstimator.MEMORY[i] in observer else "estimator" for i in used]
+    return Acl, [*groups, "transport delay", *memory_groups]
 
 
 def _rendered_pair(lam: np.ndarray, ideal: list[complex]) -> set[int]:
@@ -206,10 +274,10 @@ def _rendered_pair(lam: np.ndarray, ideal: list[complex]) -> set[int]:
     return best[1]
 
 
-def _modes(config: Config, K: float, D: float) -> tuple[Mode, ...]:
+def _modes(config: Config, K: float, D: float, latency: float, reflex: bool = False) -> tuple[Mode, ...]:
     h = config.rig.period
     M = config.rig.plant.load_inertia
-    Acl, groups = closed_loop(config, K, D)
+    Acl, groups = closed_loop(config, K, D, latency, reflex)
     lam, V = np.linalg.eig(Acl)
     W = np.linalg.inv(V)
     participation = np.abs(W * V.T)  # [mode, state]
@@ -244,7 +312,7 @@ def operating_points(config: Config) -> list[tuple[str, float, float]]:
     D_nom = nominal_damping(K_nom, M, zeta)
     safety = ctrl.safety
     points = [("nominal", K_nom, D_nom)]
-    if safety.modulation is SafetyMode.ON:
+    if safety.modulation is not SafetyMode.OFF:
         if safety.energy_max == 0.0 and safety.power_max == 0.0:
             points = [("dissipative", 0.0, safety.dissipative_damping)]
         else:
@@ -254,6 +322,8 @@ def operating_points(config: Config) -> list[tuple[str, float, float]]:
                 points.append(("K nominal, D_max (19)", K_nom, D_max))
                 points.append(("K->0 (17), D_max (19)", 0.0, D_max))
     points.append(("category-1 stop", 0.0, sup.category1_damping))
+    if safety.modulation is SafetyMode.RELEASE_AWARE:
+        points.append((REFLEX_POINT, 0.0, 0.0))
     return points
 
 
@@ -274,26 +344,45 @@ def rendered_mode_limit(config: Config, K: float, D: float) -> float:
     return min(max(1.0 - margin, slowest + 0.25 * margin), 1.0 + RENDERED_TOLERANCE)
 
 
+#: command latencies checked, as fractions of ``rig.bus.command_latency``
+LATENCY_FRACTIONS = (0.0, 0.5, 1.0)
+
+
+def _offending(config: Config, K: float, D: float, modes: tuple[Mode, ...]) -> Mode | None:
+    """The first mode that breaks the criterion (module docstring), largest |lambda| first."""
+    limit = 1.0 - stability_margin(config)
+    rendered_limit = rendered_mode_limit(config, K, D)
+    min_damping = config.controller.stability_min_damping
+    for m in modes:
+        if m.rendered:
+            if m.magnitude > rendered_limit:
+                return m
+        elif m.magnitude >= limit or (m.magnitude > 1e-9 and m.damping < min_damping):
+            return m
+    return None
+
+
 def analyse(config: Config) -> StabilityReport:
-    """Closed-loop modes at every operating point of :func:`operating_points`."""
+    """Closed-loop modes at every operating point of :func:`operating_points`, at every command
+    latency of :data:`LATENCY_FRACTIONS`; each point reports its worst latency."""
     ctrl, rig = config.controller, config.rig
     limit = 1.0 - stability_margin(config)
+    latencies = [f * rig.bus.command_latency for f in LATENCY_FRACTIONS]
     result = []
     for name, K, D in operating_points(config):
-        modes = _modes(config, K, D)
-        offending = None
-        rendered_limit = rendered_mode_limit(config, K, D)
-        for m in modes:  # sorted by |lambda|, largest first
-            bad = m.magnitude > rendered_limit if m.rendered else m.magnitude >= limit
-            if bad:
-                offending = m
-                break
-        result.append(OperatingPoint(name, K, D, modes, limit, offending))
+        candidates = []
+        for d in latencies:
+            modes = _modes(config, K, D, d, reflex=name == REFLEX_POINT)
+            offending = _offending(config, K, D, modes)
+            loop = OperatingPoint(name, K, D, modes, limit, offending, d, ctrl.stability_min_damping)
+            # worst first: an offending mode, then the largest loop |lambda|, then the least damping
+            candidates.append(((offending is not None, loop.loop_radius, -loop.loop_damping), loop))
+        result.append(max(candidates, key=lambda c: c[0])[1])
     return StabilityReport(
         rate=rig.control_rate, margin=stability_margin(config),
         estimator_delay=velocity_delay(ctrl.estimator.velocity_cutoff, rig.period),
-        transport_delay=rig.period, current_lag=rig.amplifier.current_time_constant,
-        points=tuple(result))
+        transport_delay=rig.bus.command_latency, current_lag=rig.amplifier.current_time_constant,
+        points=tuple(result), min_damping=ctrl.stability_min_damping)
 
 
 def describe_mode(m: Mode) -> str:
@@ -310,7 +399,7 @@ def check_stability(config: Config) -> StabilityReport:
         raise ConfigError("controller.yaml", "impedance.torque_law/nominal_stiffness_ratio", (
             "torque_law 'intrinsic' renders K = k (eqs. 13-15) and needs nominal_stiffness_ratio: 1.0, "
             f"got {ctrl.impedance.nominal_stiffness_ratio!r}"))
-    if ctrl.impedance.torque_law is TorqueLaw.INTRINSIC and ctrl.safety.modulation is SafetyMode.ON:
+    if ctrl.impedance.torque_law is TorqueLaw.INTRINSIC and ctrl.safety.modulation is not SafetyMode.OFF:
         raise ConfigError("controller.yaml", "impedance.torque_law/safety.modulation", (
             "torque_law 'intrinsic' (eqs. 13-15) holds only for K = k, but the modulation of eq. (17) "
             "lowers K (and the dissipative mode sets K = 0): use torque_law 'cascaded' with "
@@ -319,15 +408,23 @@ def check_stability(config: Config) -> StabilityReport:
     for p in report.points:
         if p.offending is not None:
             m = p.offending
-            bound = ("> 1 (rendered mode unstable)" if m.rendered
-                     else f">= {p.limit:.4f} (exp(-stability_decay_rate h))")
+            if m.rendered:
+                bound = "> 1 (rendered mode unstable)"
+            elif m.magnitude >= p.limit:
+                bound = f">= {p.limit:.4f} (exp(-stability_decay_rate h))"
+            else:
+                bound = (f"has damping ratio {m.damping:.3f} < stability_min_damping {p.min_damping:g} "
+                         "(a lightly damped loop mode)")
             values = (f"kp={ctrl.torque_loop.kp}, kd={ctrl.torque_loop.kd}, "
                       f"velocity_cutoff={ctrl.estimator.velocity_cutoff} Hz, "
                       f"higher_derivatives={ctrl.torque_loop.higher_derivatives}, "
+                      f"load_acceleration={ctrl.torque_loop.load_acceleration.value}, "
+                      f"observer_bandwidth={ctrl.estimator.observer_bandwidth} Hz, "
                       f"control_rate={config.rig.control_rate} Hz")
-            raise ConfigError("controller.yaml", "/".join(GAIN_KEYS[:5]), (
+            raise ConfigError("controller.yaml", "/".join(GAIN_KEYS[:7]), (
                 f"closed loop not stable with margin at {report.rate:g} Hz at operating point "
-                f"'{p.name}' (K = {p.K:.4g} Nm/rad, D = {p.D:.4g} Nm s/rad): spectral radius "
-                f"{m.magnitude:.4f} {bound}; offending mode {describe_mode(m)}; gains {values}. "
+                f"'{p.name}' (K = {p.K:.4g} Nm/rad, D = {p.D:.4g} Nm s/rad, command latency "
+                f"{p.latency * 1e3:.2f} ms): mode |lambda| {m.magnitude:.4f} {bound}; offending mode "
+                f"{describe_mode(m)}; gains {values}. "
                 "Run `sea-hil check-config` for all modes"))
     return report

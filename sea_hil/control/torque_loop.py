@@ -11,10 +11,15 @@ Feed-forward, from ``theta = q + tau*/k`` (10) substituted into (3):
 * intrinsic (K = k): (14) ``tau_ff = (B/k)(D e^(3) + M q*^(4)) + B q*_ddot + tau*``; in
   regulation this is (15) ``-(B/k) D q^(3) - D q_dot - k q``.  No load acceleration is needed.
 
-The measured load acceleration and jerk enter only with ``torque_loop.higher_derivatives``;
-otherwise they are taken as 0 (the paper, Sec. IV) and only the reference's derivatives remain.
-The same applies to ``e_ddot`` in ``tau*_dot``.  K and D are treated as constant over a cycle
-(their rates from the modulation are not differentiated).
+Load acceleration: ``q_ddot`` in the rate term ``tau*_dot = K e_dot + D e_ddot + M q*^(3)``
+(``e_ddot = q*_ddot - q_ddot``) and in the feed-forward is the estimate
+``torque_loop.load_acceleration`` names: the momentum observer's by default, 0 when ``neglected``
+(the paper, Sec. IV: "higher order derivatives were neglected").  At a release ``-D q_ddot`` is the
+largest term of ``tau*_dot`` (the spring torque accelerates the load at ``tau / M``); without it the
+``Kd`` term fights the torque drop and the rendered impedance bounces (docs/controller.md).  The
+load jerk ``q_dddot`` enters only with ``torque_loop.higher_derivatives`` (filtered differences).
+K and D are treated as constant over a cycle (their rates from the modulation are not
+differentiated).
 
 Current: ``i = tau_m / (belt_ratio Kt)``, clamped to ``amplifier.current_limit``.  There is no
 integral action, so no integrator can wind up while the amplifier saturates.
@@ -73,7 +78,8 @@ class TorqueController:
         """(tau* of (8), tau_ff, unclamped tau_m of (9)) in Nm for one cycle.
 
         ``e`` = q* - q (rad) and its derivatives; ``q_ddot`` the estimated load acceleration
-        (0 without higher derivatives); ``tau``, ``tau_dot`` measured spring torque and rate.
+        (``torque_loop.load_acceleration``; 0 when neglected); ``tau``, ``tau_dot`` measured
+        spring torque and rate.
         """
         tau_ref = impedance_torque(K, D, e, e_dot, M, q_ref_ddot)
         tau_ref_dot = K * e_dot + D * e_ddot + M * q_ref_dddot

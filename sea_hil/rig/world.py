@@ -52,6 +52,10 @@ class World:
     def initial_state(self, rig: RigConfig) -> PlantState:
         """The plant state at t = 0 (amplifier current 0)."""
         s = self.config.initial_state
+        if s.held:
+            raise ConfigError(self.source, "initial_state.held", (
+                "needs the controller's law to know the hold torque: resolve it with "
+                "sea_hil.control.controller.resolve_held(scenario, config) before the rig starts"))
         if s.theta is not None:
             theta = s.theta
         else:

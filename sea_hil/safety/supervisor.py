@@ -154,7 +154,7 @@ class Supervisor:
         self.violation_time = sup.energy_violation_time
         self.stop_on_active = sup.stop_active_behaviour
         safety = config.controller.safety
-        limits_on = safety.modulation is SafetyMode.ON and safety.energy_max > 0 and safety.power_max > 0
+        limits_on = safety.modulation is not SafetyMode.OFF and safety.energy_max > 0 and safety.power_max > 0
         self.energy_limit = safety.energy_max * (1 + sup.energy_margin) if limits_on else None
         self.power_limit = safety.power_max * (1 + sup.energy_margin) if limits_on else None
         friction = config.rig.plant.friction

@@ -1,0 +1,158 @@
+"""The release-aware law's two parts beyond the paper: a hold-torque cap and a release reflex.
+
+Pure and deterministic (SI units: s, rad, rad/s, Nm, Nm/s).
+
+Why.  A hand can let go of the load at any moment.  The spring torque ``tau0`` it held against
+then accelerates the load (``P_act = tau q_dot``) until the motor has moved the flywheel far
+enough to null the deflection, which no law can do faster than the physical bound of
+:mod:`sea_hil.safety.release_bound` allows (full motor torque after the reaction delay).  The
+paper's law (16)-(19) bounds the stored energy ``E_p`` but not ``tau0``: at the energy limit's
+switching deflection the hold torque is ``sqrt(2 E_max K_nominal)`` and the release peaks far above
+``P_max`` whatever the torque loop does.
+
+Cap.  While held, ``|tau*|`` is limited to ``tau_cap`` (K reduced as in (17): ``K = tau_cap /
+|e|``), the largest hold the bound lets a reaction of delay ``d`` release within ``P_max``
+(:func:`hold_torque_cap`).  ``d`` is how long the reflex can take to see the release: the load,
+accelerated at ``tau_cap / M``, must move ``release.detection_counts`` encoder counts, seen at the
+next sample (``ceil(t_count / h)`` periods after a release just after a sample), plus
+``rig.bus.command_latency``.  Cap and delay are solved together (a higher cap is seen sooner).
+
+Reflex (:class:`ReleaseReflex`).  Held = the load slower than ``release.held_speed`` with a spring
+torque above ``release.min_torque``; its position, or the farthest it is pulled against the spring
+since, is the anchor.  Released = it has moved ``detection_counts`` counts from the anchor towards
+the spring torque (a hand pulling moves it the other way).  Then, for at most
+``release.reflex_time``, the motor torque is ``-reflex_kp tau - reflex_kd tau_dot`` clamped to the
+amplifier: full torque towards null at first, then landing with the flywheel's relative speed
+damped; it ends when that command falls below ``release.min_torque`` (nothing left to null).  The
+reflex renders K = D = 0 (a free load): it stores nothing, it only takes energy out of the
+physical spring, so it is passive; a false trigger only lowers the torque (it fails towards less
+torque).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from sea_hil.config.model import Config, SafetyMode
+from sea_hil.errors import ConfigError
+from sea_hil.safety.release_bound import ReleaseModel, largest_feasible_hold, release_bound
+
+#: periods of detection delay tried when solving cap and delay together
+MAX_DETECTION_PERIODS = 50
+
+
+@dataclass(frozen=True, slots=True)
+class HoldCap:
+    """The cap in force and how it was derived."""
+
+    torque: float  # Nm, |tau*| while held (inf = no cap)
+    delay: float  # s, reaction delay assumed: detection + command latency
+    feasible: float  # Nm, largest hold the bound lets that delay release within P_max
+    bound_at_cap: float  # W, the physical bound's peak power at the cap
+
+
+def detection_time(config: Config, hold_torque: float) -> float:
+    """s from a release (just after a sample) to the sample that sees the load moved
+    ``detection_counts`` counts, for a load accelerated at ``hold_torque / M``."""
+    rig = config.rig
+    h = rig.period
+    if hold_torque <= 0.0:
+        return math.inf
+    counts = config.controller.safety.release.detection_counts
+    res = 2.0 * math.pi / rig.encoders.load_counts_per_rev
+    t_move = math.sqrt(2.0 * counts * res * rig.plant.load_inertia / hold_torque)
+    return h * math.ceil(t_move / h - 1e-12)
+
+
+def hold_torque_cap(config: Config) -> HoldCap:
+    """The release-aware law's cap on the hold torque (module docstring); :class:`ConfigError`
+    when a configured ``hold_torque_max`` is above what the bound allows (unless permitted)."""
+    safety = config.controller.safety
+    rel = safety.release
+    rig = config.rig
+    model = ReleaseModel.from_rig(rig)
+    latency = rig.bus.command_latency
+    h = rig.period
+    if safety.modulation is not SafetyMode.RELEASE_AWARE:
+        return HoldCap(math.inf, math.nan, math.nan, math.nan)
+    feasible, delay = 0.0, math.inf
+    for k in range(1, MAX_DETECTION_PERIODS + 1):
+        d = k * h + latency
+        cap = largest_feasible_hold(model, safety.power_max, d)
+        if detection_time(config, cap) <= k * h + 1e-12:  # a release of this hold is seen in k periods
+            feasible, delay = cap, d
+            break
+    if rel.hold_torque_max == 0.0:
+        torque = feasible
+    else:
+        torque = rel.hold_torque_max
+        delay = detection_time(config, torque) + latency
+        feasible = largest_feasible_hold(model, safety.power_max, delay)
+        if torque > feasible * (1.0 + 1e-9) and not rel.allow_infeasible_hold:
+            peak = release_bound(model, min(torque, model.torque_max), delay).peak_power
+            raise ConfigError("controller.yaml", "safety.release.hold_torque_max", (
+                f"{torque:g} Nm cannot be released within P_max = {safety.power_max:g} W by any law: "
+                f"the physical bound (full motor torque {model.torque_max:.3g} Nm after the "
+                f"{delay * 1e3:.1f} ms it takes to see the release) peaks at {peak:.3f} W; the "
+                f"largest hold it allows is {feasible:.3f} Nm. Use 0 (derive it), a smaller value, "
+                "or set allow_infeasible_hold: true"))
+    bound = release_bound(model, min(torque, model.torque_max), delay).peak_power if torque > 0 else 0.0
+    return HoldCap(torque, delay, feasible, bound)
+
+
+class ReleaseReflex:
+    """Detects a release from the measured state and nulls the spring (module docstring)."""
+
+    __slots__ = ("_anchor", "_held", "_kd", "_kp", "_min_torque", "_res", "_sign", "_speed",
+                 "_time", "_until", "active", "count")
+
+    def __init__(self, config: Config) -> None:
+        rel = config.controller.safety.release
+        self._res = rel.detection_counts * 2.0 * math.pi / config.rig.encoders.load_counts_per_rev
+        self._speed = rel.held_speed
+        self._min_torque = rel.min_torque
+        self._kp = rel.reflex_kp
+        self._kd = rel.reflex_kd
+        self._time = rel.reflex_time
+        self.count = 0  # reflexes so far
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget any hold and any reflex in progress."""
+        self._anchor = math.nan  # rad, where the load was held
+        self._sign = 0.0  # sign of the spring torque it was held against
+        self._held = False
+        self._until = -math.inf
+        self.active = False
+
+    def update(self, t: float, q: float, q_dot: float, tau: float, tau_dot: float) -> bool:
+        """One valid sample (s, rad, rad/s, Nm, Nm/s); True while the reflex acts."""
+        if self.active:
+            nulled = abs(self.torque(tau, tau_dot)) < self._min_torque  # nothing left to null
+            if t >= self._until or nulled:
+                self.active = False
+                self._held = False
+            return self.active
+        if abs(tau) <= self._min_torque:
+            self._held = False
+            return False
+        sign = math.copysign(1.0, tau)
+        if self._held and sign != self._sign:
+            self._held = False
+        if not self._held and abs(q_dot) < self._speed:  # the load is held here, against tau
+            self._held = True
+            self._anchor, self._sign = q, sign
+        if not self._held:
+            return False
+        if (q - self._anchor) * sign < 0.0:  # pulled further against the spring: the new anchor
+            self._anchor = q
+        elif (q - self._anchor) * sign >= self._res - 1e-12:
+            self.active = True
+            self.count += 1
+            self._until = t + self._time
+        return self.active
+
+    def torque(self, tau: float, tau_dot: float) -> float:
+        """The reflex's motor torque at the flywheel (Nm, unclamped): towards a nulled spring."""
+        return -self._kp * tau - self._kd * tau_dot
