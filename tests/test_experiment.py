@@ -22,6 +22,7 @@ from sea_hil.experiments.paper import (
     CASES,
     CITATION,
     CONVERGENCE_WINDOW,
+    SHORT_DURATION,
     Metrics,
     Release,
     analyse,
@@ -45,8 +46,11 @@ def test_paper_experiment_reproduces_the_qualitative_claims(tmp_path, capsys):
     assert main(["experiment", "paper", "--short", "--quiet", "--out", str(out)]) == 0
     off, on = Log(out / "paper-off.mcap"), Log(out / "paper-on.mcap")
     e_on = on.arrays("/safety/energy")
-    p_off_true = np.nanmax(off.arrays("/sim/truth")["P_act"])
-    p_on_true = np.nanmax(on.arrays("/sim/truth")["P_act"])
+    def run_peak(log: Log) -> float:  # true peak power while the run ran (not after its end)
+        truth = log.arrays("/sim/truth")
+        return float(np.nanmax(truth["P_act"][truth["t"] <= SHORT_DURATION]))
+
+    p_off_true, p_on_true = run_peak(off), run_peak(on)
     # With modulation the stored energy is capped at E_max (+2 %), in every cycle.
     assert np.nanmax(e_on["E_p"]) <= 1.02 * E_MAX
     # Without it, releasing the stored energy gives the paper's > 3.3 W peak ...
