@@ -4,8 +4,11 @@ heartbeat_timeout_periods: 3   # node heartbeat timeout, in heartbeat periods (D
 stall_timeout_periods: 3       # stall watchdog: control thread not fed for this many periods
 max_consecutive_overruns: 5    # consecutive loop overruns before a category 1 stop
 feedback_deadline: 0.5         # wait for this cycle's feedback up to this fraction of a period
-energy_margin: 0.10            # E_p / P_act may exceed their limits by 10 % ...
-energy_violation_time: 0.5     # ... for at most this long (s) before a category 1 stop
+energy_margin: 0.10            # energy check: an excursion may deliver 10 % more than the load could receive;
+                               # power check: 10 % of P_max x power_excess_window above P_max
+power_excess_window: 0.05      # s: int (P_act - P_max)+ dt over 50 ms (a release lasts ~0.1 s)
+limit_action: auto             # stop (category 1) | log (warning) | auto: stop with release_aware, log with
+                               # the paper's law (its reproduction shows where it exceeds its limits)
 stop_active_behaviour: true    # category 1 stop when the passivity monitor observes active behaviour
 max_velocity: 100.0            # rad/s, fastest believable load or flywheel speed (plausibility)
 max_torque: 3.0                # Nm, largest believable spring torque (plausibility)

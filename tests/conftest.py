@@ -63,6 +63,9 @@ REALTIME_OVERRIDES = ("supervisor.max_missed_samples=10", "supervisor.max_consec
 CROSSPROCESS_OVERRIDES = ("supervisor.max_missed_samples=40", "supervisor.stall_timeout_periods=40",
                           "supervisor.max_consecutive_overruns=80",
                           "rig.bus.timing_uncertainty=0.005")
+#: stops a scheduling hiccup of the machine can cause in a wall-clock run (missed feedback, stall,
+#: overruns, the amplifier's command timeout); the watchdogs themselves are tested in lockstep
+MACHINE_TIMING_STOPS = ("FEEDBACK_LOST", "STALL", "LOOP_OVERRUN", "EMERGENCY", "AMPLIFIER_FAULT")
 
 
 def free_port() -> int:

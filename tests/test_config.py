@@ -206,6 +206,10 @@ def test_table1_mixed_combinations(config_dir: Path, energy: float, power: float
     assert err.source == str(path) and "safety.energy_max/power_max" in err.key
     assert "Table I" in str(err) and quote in str(err) and "allow_unsafe_table1_combination" in str(err)
     edit(config_dir, "controller", limits(True))
+    if power == 0.0:  # E_max > 0, P_max = 0: (19) has no finite D, refused even when allowed
+        err = refused(config_dir)
+        assert "without bound" in str(err) and "safety.energy_max/power_max" in err.key
+        return
     safety = load_config(config_dir).controller.safety
     assert (safety.energy_max, safety.power_max) == (energy, power)
 

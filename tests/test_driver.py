@@ -103,6 +103,28 @@ def test_bringup_fails_with_the_missing_node_named(tmp_path, node, frame_id):
     assert waited >= config.supervisor.bringup_timeout - config.rig.period
 
 
+def test_a_host_heartbeat_lost_during_bringup_is_reset_and_the_run_comes_up(tmp_path, monkeypatch):
+    # A host stalled for longer than the amplifier's host-heartbeat timeout just before enabling
+    # (torque still off; a scheduling hiccup of the host machine): the amplifier latches
+    # HOST_HEARTBEAT_LOST, bring-up resets it and enables; the run proceeds as usual.
+    from sea_hil.host import bringup
+
+    config = load_config()
+    stall = config.rig.amplifier.host_heartbeat_timeout + 0.1
+    original = bringup.BringUp.__init__
+
+    def stalled_before_enable(self, *args, **kwargs):
+        original(self, *args, **kwargs)
+        self.before_enable = lambda: self.clock.sleep_until(self.clock.now() + stall)
+
+    monkeypatch.setattr(bringup.BringUp, "__init__", stalled_before_enable)
+    result = run_session(config, base_scenario([]), RunOptions(duration=0.2, log_path=tmp_path / "run.mcap"))
+    assert not result.bringup_error, result.bringup_error
+    assert result.summary.reason == "END_OF_RUN"
+    texts = [m["message"] for m in Log(result.log_path).messages("/log")]
+    assert any("HOST_HEARTBEAT_LOST" in t and "during bring-up" in t for t in texts), texts
+
+
 # fault kind -> (scenario fault entry, acceptable reasons, stop category)
 FAULTS = {
     "drop encoder frames": ({"kind": "drop", "node": "encoder"}, {"FEEDBACK_LOST"}, 0),

@@ -87,5 +87,10 @@ def test_modes():
 def test_table1_rejects_mixed_cells(e, p):
     with pytest.raises(ConfigError, match="Table I"):
         load_config(overrides=[f"controller.safety.energy_max={e}", f"controller.safety.power_max={p}"])
-    load_config(overrides=[f"controller.safety.energy_max={e}", f"controller.safety.power_max={p}",
-                           "controller.safety.allow_unsafe_table1_combination=true"])
+    unsafe = [f"controller.safety.energy_max={e}", f"controller.safety.power_max={p}",
+              "controller.safety.allow_unsafe_table1_combination=true"]
+    if p == 0.0:  # (19) has no finite D: refused even when the unsafe cells are allowed
+        with pytest.raises(ConfigError, match="without bound"):
+            load_config(overrides=unsafe)
+    else:
+        load_config(overrides=unsafe)

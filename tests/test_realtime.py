@@ -15,7 +15,7 @@ from pathlib import Path
 import can
 import can.interfaces.virtual
 import pytest
-from conftest import REALTIME_OVERRIDES
+from conftest import MACHINE_TIMING_STOPS, REALTIME_OVERRIDES
 
 from sea_hil.config.loading import load_config, load_scenario
 from sea_hil.control.controller import SafetyController
@@ -27,9 +27,6 @@ from sea_hil.session import RunOptions, run_session
 pytestmark = pytest.mark.realtime
 
 DURATION = 2.0  # s of wall-clock time
-#: stops a scheduling hiccup of the machine can cause (missed feedback, stall, overruns, the
-#: amplifier's command timeout); the watchdogs themselves are tested exactly in lockstep
-MACHINE_TIMING_STOPS = ("FEEDBACK_LOST", "STALL", "LOOP_OVERRUN", "EMERGENCY", "AMPLIFIER_FAULT")
 STALL_AT = 0.5  # s controller time at which the control thread stalls
 STALL_FOR = 0.2  # s the control thread sleeps inside controller.step
 # Generous allowance on top of the stall timeout (3 periods = 15 ms) for the watchdog thread to

@@ -141,35 +141,50 @@ def test_category_0_during_a_controlled_stop_cuts_torque_at_once(config):
     assert d.state is State.SAFE and d.reason is Reason.AMPLIFIER_FAULT and d.stop_category == 0
 
 
-def test_energy_limit_exceeded_for_longer_than_allowed_is_category_1(config):
+STOP = ["controller.safety.modulation=release_aware"]  # limit_action auto: stop
+
+
+def test_more_energy_delivered_than_the_load_could_receive_is_a_category_1_stop(config):
+    # An excursion that delivers more than the spring and the rendered field held when it began:
+    # the energy came from the actuator.  Within the margin and the monitor's tolerance: fine.
+    sup = running(config, STOP)
+    margin = config.supervisor.energy_margin
+    tol = config.controller.monitor.tolerance
+    ok = Observation(t=0.005, delivered=0.1 * (1 + margin) + 0.5 * tol, available=0.1)
+    assert sup.step(ok).state is State.RUNNING
+    d = sup.step(Observation(t=0.01, delivered=0.1 * (1 + margin) + 2 * tol, available=0.1))
+    assert d.state is State.STOPPING and d.reason is Reason.ENERGY_LIMIT and d.stop_category == 1
+    assert "energy came from the actuator" in d.text
+
+
+def test_power_excess_beyond_the_budget_is_a_category_1_stop(config):
+    sup = running(config, STOP)
+    s, p_max = config.supervisor, config.controller.safety.power_max
+    budget = s.energy_margin * p_max * s.power_excess_window
+    assert sup.step(Observation(t=0.005, power_excess=0.9 * budget)).state is State.RUNNING
+    d = sup.step(Observation(t=0.01, power_excess=1.1 * budget))
+    assert d.state is State.STOPPING and d.reason is Reason.POWER_LIMIT
+
+
+def test_the_papers_law_logs_its_limit_violations_once_and_runs_on(config):
+    # limit_action auto with modulation on: the paper's reproduction shows where it exceeds its
+    # limits (a /log warning per violation), it is not stopped.
     sup = running(config)
-    sup_cfg = config.supervisor
-    e_max = config.controller.safety.energy_max
-    above = e_max * (1 + sup_cfg.energy_margin) * 1.01
-    dt = config.rig.period
-    t = 0.0
-    steps = round(sup_cfg.energy_violation_time / dt)
-    for _ in range(steps):
-        t += dt
-        assert sup.step(Observation(t=t, E_p=above)).state is State.RUNNING
-    t += dt
-    d = sup.step(Observation(t=t, E_p=above))
+    budget = config.supervisor.energy_margin * 0.25 * config.supervisor.power_excess_window
+    notices = []
+    for i in range(20):
+        excess = 2 * budget if 5 <= i < 10 or 15 <= i < 18 else 0.0
+        d = sup.step(Observation(t=0.005 * (i + 1), power_excess=excess))
+        assert d.state is State.RUNNING
+        if d.notice:
+            notices.append(d.notice)
+    assert len(notices) == 2 and all(n.startswith("POWER_LIMIT (limit_action log") for n in notices)
+
+
+def test_limit_action_stop_stops_the_papers_law_too(config):
+    sup = running(config, ["supervisor.limit_action=stop"])
+    d = sup.step(Observation(t=0.005, delivered=1.0, available=0.1))
     assert d.state is State.STOPPING and d.reason is Reason.ENERGY_LIMIT
-
-
-def test_short_limit_excursions_are_tolerated(config):
-    sup = running(config)
-    p_max = config.controller.safety.power_max
-    dt = config.rig.period
-    above = p_max * 3
-    t = 0.0
-    for _ in range(20):
-        for _ in range(10):  # 50 ms above, well below energy_violation_time
-            t += dt
-            sup.step(Observation(t=t, P_act=above))
-        t += dt
-        sup.step(Observation(t=t, P_act=0.0))
-    assert sup.state is State.RUNNING
 
 
 def test_energy_watchdog_is_off_without_modulation(config):
@@ -177,7 +192,8 @@ def test_energy_watchdog_is_off_without_modulation(config):
     t = 0.0
     for _ in range(400):
         t += config.rig.period
-        sup.step(Observation(t=t, E_p=0.7, P_act=3.3))
+        d = sup.step(Observation(t=t, E_p=0.7, P_act=3.3, delivered=9.0, available=0.1, power_excess=1.0))
+        assert not d.notice
     assert sup.state is State.RUNNING
 
 

@@ -14,6 +14,8 @@
 # This profile widens the timing watchdogs so that a development run completes; every check
 # still runs and still stops the run when its (wider) bound is crossed.
 #
+# The loop's stability is checked for command latencies up to rig.bus.command_latency (0.5 ms,
+# a CAN bus); such a bus's tail (p99 ~2 ms) goes beyond it, so the torque loop rings now and then.
 # ONLY for the virtual rig: a real SEA under these settings could run on extrapolated feedback
 # for 50 ms and its amplifier would hold a stale command for 150 ms instead of 20 ms, long enough
 # for the flywheel to store energy no monitor saw.  Never use it against hardware; a real bench

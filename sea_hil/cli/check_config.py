@@ -10,6 +10,7 @@ from sea_hil.cli.common import add_config_args, config_from_args
 from sea_hil.cli.terminal import wrapped_printer
 from sea_hil.config.model import Config
 from sea_hil.control.impedance import nominal_damping
+from sea_hil.control.release import hold_torque_cap, release_feasibility
 from sea_hil.control.stability import StabilityReport, analyse, check_stability, describe_mode
 
 #: the rendered impedance should be within this share of the commanded natural frequency ...
@@ -73,5 +74,35 @@ def run(args: argparse.Namespace) -> int:
             say(f"    {describe_mode(m)}")
     check_stability(config)  # raises ConfigError (exit 2) for an enforced unstable point
     print()
+    for line in release_lines(config):
+        say(line)
+    print()
     say("configuration accepted")
     return 0
+
+
+def release_lines(config: Config) -> list[str]:
+    """What the configured limits can do at an unexpected release, against the physical bound."""
+    f = release_feasibility(config)
+    safety = config.controller.safety
+    lines = [f"unexpected release (physical bound, sea_hil.safety.release_bound): with the amplifier's "
+             f"full torque after the quickest reaction ({f.delay * 1e3:.1f} ms: the next sample + the "
+             f"command latency) a hold of at most {f.feasible_hold:.3f} Nm can be released within "
+             f"P_max = {f.power_max:g} W"]
+    law = safety.modulation.value
+    if safety.modulation.name == "RELEASE_AWARE":
+        cap = hold_torque_cap(config)
+        lines.append(f"modulation {law}: hold-torque cap {cap.torque:.3f} Nm (the reflex sees a release "
+                     f"within {cap.delay * 1e3:.1f} ms; the bound at the cap: {cap.bound_at_cap:.3f} W)")
+    elif math.isinf(f.law_hold):
+        lines.append(f"modulation {law}: the hold torque is not limited (K_nominal x deflection)")
+    else:
+        lines.append(f"modulation {law}: the law holds up to {f.law_hold:.3f} Nm (sqrt(2 E_max K_nominal), "
+                     f"at the energy limit's switching deflection); releasing that peaks at "
+                     f"{f.law_bound:.3f} W or more, whatever the torque loop")
+    if not f.feasible and not math.isinf(f.law_hold):
+        lines.append(f"WARNING: P_max = {f.power_max:g} W cannot be met by any law at holds above "
+                     f"{f.feasible_hold:.3f} Nm, and this law holds up to {f.law_hold:.3f} Nm "
+                     f"({f.law_bound:.3f} W at least): use modulation release_aware, or a P_max of "
+                     f"{f.law_bound:.2f} W or more")
+    return lines

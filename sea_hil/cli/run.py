@@ -10,6 +10,7 @@ on purpose), 1 for a safety stop, 3 for a failed bring-up.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import textwrap
 from datetime import datetime
@@ -31,6 +32,7 @@ from sea_hil.cli.common import (
 from sea_hil.cli.terminal import COLUMNS, StatusLine
 from sea_hil.config.loading import load_scenario
 from sea_hil.config.model import Config
+from sea_hil.control.release import release_feasibility
 from sea_hil.errors import ConfigError
 from sea_hil.host.bus import BusSpec
 from sea_hil.host.clock import RealtimeSettings
@@ -44,6 +46,7 @@ from sea_hil.session import RunOptions, RunResult, run_session
 SAFETY_OVERRIDES = {
     "on": ["controller.safety.modulation=on"],
     "off": ["controller.safety.modulation=off"],
+    "release-aware": ["controller.safety.modulation=release_aware"],
     "dissipative": ["controller.safety.modulation=on", "controller.safety.energy_max=0",
                     "controller.safety.power_max=0"],
 }
@@ -62,7 +65,9 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, help="control rate in Hz (overrides rig.control_rate)")
     parser.add_argument("--duration", type=float, help="s, simulated in lockstep (default: the scenario's)")
     parser.add_argument("--safety", choices=sorted(SAFETY_OVERRIDES), default=None,
-                        help="energy-based modulation: on, off, or strictly dissipative")
+                        help="energy-based modulation: on (the paper's eqs. 16-19), off, release-aware "
+                             "(the paper's law, a hold-torque cap and a release reflex), or strictly "
+                             "dissipative")
     parser.add_argument("--log", type=Path, default=None,
                         help="MCAP log path (default runs/<time>-<scenario>.mcap)")
     parser.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
@@ -200,6 +205,13 @@ def run(args: argparse.Namespace) -> int:
     print(textwrap.fill(f"sea-hil run: {scenario.name}, {where}, {mode}, {config.rig.control_rate:g} Hz, "
                         f"modulation {config.controller.safety.modulation.value}", COLUMNS,
                         subsequent_indent="    "), file=sys.stderr)
+    feasibility = release_feasibility(config)
+    if not feasibility.feasible and math.isfinite(feasibility.law_hold):
+        print(textwrap.fill(
+            f"warning: this law holds up to {feasibility.law_hold:.3f} Nm; an unexpected release of that "
+            f"peaks at {feasibility.law_bound:.2f} W or more, above P_max = {feasibility.power_max:g} W, "
+            "whatever the controller (`sea-hil check-config`; --safety release-aware stays within it)",
+            COLUMNS, subsequent_indent="    "), file=sys.stderr)
     with stop_on_signals() as request:
         options = RunOptions(
             duration=args.duration, lockstep=lockstep, bus=bus, log_path=log_path,

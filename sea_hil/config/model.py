@@ -140,6 +140,14 @@ class LoadAcceleration(enum.Enum):
     NEGLECTED = "neglected"  # q_dd = 0: the paper's simplification (Sec. IV)
 
 
+class LimitAction(enum.Enum):
+    """What the supervisor does when the energy or power check is violated."""
+
+    AUTO = "auto"  # stop in the release-aware law, log with the paper's law
+    STOP = "stop"  # category 1 stop
+    LOG = "log"  # a /log warning, the run goes on
+
+
 class SafetyMode(enum.Enum):
     """Impedance modulation of Sec. III-C (Table I)."""
 
@@ -198,10 +206,16 @@ class SafetyConfig:
     release: ReleaseConfig = param(doc="the release-aware law (used with modulation: release_aware)")
 
     def validate(self, source: str, prefix: str) -> None:
-        """Reject the 'undesirable' cells of Table I unless explicitly allowed."""
+        """Reject the 'undesirable' cells of Table I unless explicitly allowed, and E_max > 0 with
+        P_max = 0 always: (19) has no finite D there."""
+        key = f"{prefix}.energy_max/power_max" if prefix else "energy_max/power_max"
+        if self.power_max == 0.0 and self.energy_max > 0.0 and self.allow_unsafe_table1_combination:
+            raise ConfigError(source, key, (
+                "E_max > 0 with P_max = 0 is refused even with allow_unsafe_table1_combination: "
+                "eq. (19) then asks for D = -K e / e_dot, without bound as the load comes to rest "
+                "(about 1e159 Nm s/rad at float underflow), which no actuator can render"))
         if self.allow_unsafe_table1_combination:
             return
-        key = f"{prefix}.energy_max/power_max" if prefix else "energy_max/power_max"
         if self.energy_max == 0.0 and self.power_max > 0.0:
             raise ConfigError(source, key, (
                 "E_max = 0 with P_max > 0 is 'Undesirable (No energy is stored, but may be "
@@ -283,9 +297,17 @@ class SupervisorConfig:
                                           doc="consecutive loop overruns before a category 1 stop")
     feedback_deadline: float = param(unit="periods", gt=0.0, lt=1.0,
                                       doc="wait for this cycle's feedback up to this fraction of a period")
-    energy_margin: float = param(unit="-", ge=0.0, le=10.0, doc="relative margin above E_max / P_max")
-    energy_violation_time: float = param(unit="s", ge=0.0, le=60.0,
-                                         doc="how long E_p / P_act may exceed limit + margin")
+    energy_margin: float = param(
+        unit="-", ge=0.0, le=10.0,
+        doc="energy check: delivered may exceed available by this share; power check: the window's "
+            "excess above P_max may reach this share of P_max x power_excess_window")
+    power_excess_window: float = param(
+        0.05, unit="s", gt=0.0, le=10.0,
+        doc="power check: int (P_act - P_max)+ dt over this window, against energy_margin P_max window")
+    limit_action: LimitAction = param(
+        LimitAction.AUTO,
+        doc="what a violated energy or power check does: stop (category 1), log (a /log warning only), "
+            "auto (stop with modulation release_aware, log with the paper's law: its reproduction)")
     stop_active_behaviour: bool = param(doc="category 1 stop when the monitor observes active behaviour")
     max_velocity: float = param(unit="rad/s", gt=0.0, doc="plausibility: fastest believable encoder speed")
     max_torque: float = param(unit="Nm", gt=0.0, doc="plausibility: largest believable spring torque")

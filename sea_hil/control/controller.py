@@ -23,7 +23,7 @@ from sea_hil.control.reference import REGULATION, Reference, ReferenceTrajectory
 from sea_hil.control.release import ReleaseReflex, hold_torque_cap
 from sea_hil.control.stability import check_stability
 from sea_hil.control.torque_loop import TorqueController
-from sea_hil.safety.energy_monitor import ACTIVE, EnergyMonitor, storage
+from sea_hil.safety.energy_monitor import ACTIVE, EnergyMonitor, LimitMonitor, storage
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,6 +82,10 @@ class ControlOutput:
     tau_m_applied: float = 0.0  # mean motor torque over the period just ended, Nm (monitor, supervisor)
     energy_max: float = math.nan  # E_p^max in force, J (NaN without modulation)
     power_max: float = math.nan  # P_act^max in force, W (NaN without modulation)
+    E_avail: float = 0.0  # energy the load could still receive: spring + the field's work, J
+    delivered: float = 0.0  # energy delivered to the load in the current P_act > 0 excursion, J
+    available: float = 0.0  # E_avail when that excursion began, J
+    power_excess: float = math.nan  # int (P_act - P_max)+ dt over the check's window, J (NaN: no limit)
 
 
 class SafetyController:
@@ -108,6 +112,8 @@ class SafetyController:
         modulated = ctrl.safety.modulation is not SafetyMode.OFF
         self._energy_max = ctrl.safety.energy_max if modulated else math.nan
         self._power_max = ctrl.safety.power_max if modulated else math.nan
+        self.limits = LimitMonitor(rig.period, config.supervisor.power_excess_window,
+                                   self._power_max if modulated else math.inf)
         self._last_valid_t: float | None = None  # s, time of the last valid sample
         self._tau_m_applied = 0.0  # command of the previous cycle (Nm)
         self._tau_m_before = 0.0  # command of the cycle before that (Nm)
@@ -131,6 +137,7 @@ class SafetyController:
         self.monitor.reset()
         if self.reflex is not None:
             self.reflex.reset()
+        self.limits.reset()
         self._tau_m_applied = self._tau_m_before = 0.0
         self._last_valid_t = None
 
@@ -173,6 +180,10 @@ class SafetyController:
                                         self._tau_m_applied - self._tau_m_before, sample.round_trip)
         self._tau_m_before, self._tau_m_applied = self._tau_m_applied, tau_m
         mon = self.monitor
+        P_act = tau * q_dot
+        E_avail = 0.5 * tau * tau / self._k + self.impedance.potential(e)
+        limits = self.limits
+        limits.update(P_act, E_avail, tau * ref.q_dot)
         return ControlOutput(
             t=sample.t, q=q, q_dot=q_dot, theta=theta, theta_dot=theta_dot,
             tau=tau, tau_ref=tau_ref, tau_m=tau_m, current=current, q_ref=ref.q,
@@ -180,12 +191,14 @@ class SafetyController:
             energy_limited=e_lim, power_limited=p_lim, mode=mode,
             E_p=virtual_energy(K, e),
             V=storage(self._B, self._k, theta_dot, theta - q),
-            P_act=tau * q_dot, P_con=applied * theta_dot,
+            P_act=P_act, P_con=applied * theta_dot,
             E_act=mon.E_act, E_con=mon.E_con,
             behaviour=behaviour, active=behaviour is ACTIVE,
             saturated=saturated, bridged=not sample.valid,
             q_ddot=q_ddot, tau_ff=tau_ff, balance=mon.balance(),
             tau_m_applied=applied, energy_max=self._energy_max, power_max=self._power_max,
+            E_avail=E_avail, delivered=limits.delivered, available=limits.available,
+            power_excess=limits.power_excess if math.isfinite(self._power_max) else math.nan,
         )
 
 

@@ -63,6 +63,28 @@ def limited_damping(e: float, e_dot: float, K: float, D_bar: float, P_max: float
     return D_bar, False
 
 
+def field_potential(x: float, K_nominal: float, E_max: float, cap: float = math.inf) -> float:
+    """Work (J) the modulated spring does on the load from deflection ``x`` (rad) back to 0.
+
+    The field is ``|tau*| = min(K x, cap, 2 E_max / x)`` ((17), with the release-aware law's cap);
+    its potential ``int_0^x`` is ``K x^2 / 2`` up to the first corner, then linear under the cap,
+    then ``2 E_max ln`` beyond: unlike ``E_p = K e^2 / 2`` it is not bounded by E_max.
+    """
+    if K_nominal <= 0.0 or x <= 0.0:
+        return 0.0
+    q_s = math.sqrt(2.0 * E_max / K_nominal)
+    if cap >= K_nominal * q_s:  # no cap below the energy limit's corner: (17) alone
+        x1 = x2 = q_s
+    else:
+        x1, x2 = cap / K_nominal, 2.0 * E_max / cap  # K x = cap, cap = 2 E_max / x
+    if x <= x1:
+        return 0.5 * K_nominal * x * x
+    u = 0.5 * K_nominal * x1 * x1
+    if x <= x2:
+        return u + cap * (x - x1)
+    return u + (cap * (x2 - x1) if x2 > x1 else 0.0) + 2.0 * E_max * math.log(x / x2)
+
+
 def max_modulated_damping(K_nominal: float, E_max: float, P_max: float, D_bar_nominal: float) -> float:
     """Largest D that (19) can command (Nm s/rad), for the stability check.
 
@@ -103,6 +125,15 @@ class ImpedanceLaw:
             # both > 0 (passive, Table I), or a mixed cell explicitly allowed as unsafe: the
             # literal law (17)/(19) is applied either way.
             self.mode = MODE_PASSIVE
+
+    def potential(self, e: float) -> float:
+        """Work (J) the rendered field can still do on the load from error ``e`` (rad) back to 0."""
+        x = abs(e)
+        if self.mode is MODE_OFF:
+            return 0.5 * self.K_nominal * x * x
+        if self.mode is not MODE_PASSIVE:
+            return 0.0  # dissipative: K = 0
+        return field_potential(x, self.K_nominal, self.E_max, self.hold_cap)
 
     def gains(self, e: float, e_dot: float, stop: bool) -> tuple[float, float, float, bool, bool, str]:
         """(K, D, D_bar, energy_limited, power_limited, mode) for error e (rad), e_dot (rad/s)."""

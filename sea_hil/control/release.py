@@ -156,3 +156,44 @@ class ReleaseReflex:
     def torque(self, tau: float, tau_dot: float) -> float:
         """The reflex's motor torque at the flywheel (Nm, unclamped): towards a nulled spring."""
         return -self._kp * tau - self._kd * tau_dot
+
+
+@dataclass(frozen=True, slots=True)
+class Feasibility:
+    """What physics allows the configured limits at an unexpected release (SI units)."""
+
+    power_max: float  # W
+    delay: float  # s, the fastest reaction: the next sample plus the command latency
+    feasible_hold: float  # Nm, the largest hold any law can release within P_max after ``delay``
+    law_hold: float  # Nm, the largest hold the law in force renders (inf: no limit, modulation off)
+    law_bound: float  # W, the least peak any torque loop gives releasing ``law_hold``
+
+    @property
+    def feasible(self) -> bool:
+        """The law in force holds nothing that physics could not release within P_max."""
+        return self.law_hold <= self.feasible_hold * (1.0 + 1e-9)
+
+
+def release_feasibility(config: Config) -> Feasibility:
+    """Compare the law's largest hold torque with the physical bound (:mod:`sea_hil.safety.release_bound`).
+
+    The paper's law holds at most ``sqrt(2 E_max K_nominal)`` (at the switching deflection q_s),
+    the release-aware law its cap (:func:`hold_torque_cap`), modulation off ``K_nominal`` times
+    any deflection; the bound assumes the quickest possible reaction, one period plus the command
+    latency, so it is the best case for every law.
+    """
+    rig, safety = config.rig, config.controller.safety
+    model = ReleaseModel.from_rig(rig)
+    delay = rig.period + rig.bus.command_latency
+    p_max = safety.power_max
+    feasible = largest_feasible_hold(model, p_max, delay) if p_max > 0.0 else 0.0
+    K_nom = config.controller.impedance.nominal_stiffness_ratio * rig.plant.spring_stiffness
+    if safety.modulation is SafetyMode.OFF:
+        hold = math.inf
+    elif safety.modulation is SafetyMode.RELEASE_AWARE:
+        hold = hold_torque_cap(config).torque
+    else:
+        hold = math.sqrt(2.0 * safety.energy_max * K_nom)
+    held = min(hold, model.torque_max)
+    bound = release_bound(model, held, delay).peak_power if held > 0.0 else 0.0
+    return Feasibility(p_max, delay, feasible, hold, bound)

@@ -4,7 +4,8 @@
 2. the amplifier disabled (and a latched fault of a previous host reset with FaultReset);
 3. Configure (command timeout, current limit, host heartbeat timeout), answered by Ack;
 4. encoders and amplifier answering Sync;
-5. enable with zero current until AmpStatus says ENABLED.
+5. enable with zero current until AmpStatus says ENABLED (a host heartbeat or command timeout
+   latched meanwhile, torque still off, is reset and the enable retried, at most twice).
 
 Every failure is a :class:`~sea_hil.errors.BringupError` that names the node, the frame ID
 expected and the time waited.  PROTOCOL.md section 7 is the same sequence seen by firmware.
@@ -25,6 +26,7 @@ from sea_hil.protocol.frames import (
     AckedMessage,
     AckResult,
     AmpCommand,
+    AmpFault,
     AmpState,
     AmpStatus,
     Configure,
@@ -35,6 +37,11 @@ from sea_hil.protocol.frames import (
 )
 
 Event = Callable[[str, str], None]  # (level, text)
+
+#: faults a late host causes (a scheduling hiccup), reset during bring-up while torque is off
+TIMING_FAULTS = AmpFault.HOST_HEARTBEAT_LOST | AmpFault.COMMAND_TIMEOUT
+#: how often bring-up resets such faults before it gives up
+MAX_TIMING_RESETS = 2
 
 
 def _heartbeat_of(node: Node) -> Callable[[Received], bool]:
@@ -111,11 +118,19 @@ class BringUp:
             self.before_enable()
         # Enable: zero current with Enable=1, until AmpStatus says ENABLED.
         deadline = self.clock.now() + timeout
+        resets = 0
         while True:
             link.send(AmpCommand(current=0.0, enable=True, sync_echo=link.cycle))
             status = self.sync_until_fresh()
             if status.state is AmpState.ENABLED:
                 break
+            if (status.state is AmpState.FAULT and resets < MAX_TIMING_RESETS
+                    and status.faults & ~TIMING_FAULTS == AmpFault.NONE):
+                # The host was late with its heartbeat or a command while the torque was still off
+                # (a scheduling hiccup of the host machine): reset once and enable again.
+                resets += 1
+                status = self._reset_latched_faults(status, during="bring-up")
+                continue
             if status.state is AmpState.FAULT or self.clock.now() > deadline:
                 raise BringupError(f"AMPLIFIER did not enable: state {status.state.name}, faults "
                                    f"{status.faults!r} (AmpStatus 0x{link.codec.frame_id('AmpStatus'):03X})")
@@ -139,7 +154,7 @@ class BringUp:
             f"{node.name} did not answer: expected {frame} (frame ID 0x{frame_id:03X}) for {what}; "
             f"waited {self.clock.now() - start:.3f} s on {self.link.channel or 'the bus'}")
 
-    def _reset_latched_faults(self, status: AmpStatus) -> AmpStatus:
+    def _reset_latched_faults(self, status: AmpStatus, during: str = "") -> AmpStatus:
         """FaultReset until ACCEPTED (or the bring-up timeout); return a fresh status afterwards.
 
         Each attempt is preceded by a disabling AmpCommand, so a latched COMMAND_TIMEOUT's cause is
@@ -147,7 +162,8 @@ class BringUp:
         counter of a previous host) and CAUSE_ACTIVE (e.g. the first HeartbeatHost of this run was
         rejected for its counter) are retried with the next counters until the timeout.
         """
-        self.event("WARNING", f"amplifier has latched faults {status.faults!r} from before this run; "
+        when = f"during {during}" if during else "from before this run"
+        self.event("WARNING", f"amplifier has latched faults {status.faults!r} {when}; "
                               "sending FaultReset as part of bring-up")
         results: list[AckResult] = []
 
@@ -168,6 +184,9 @@ class BringUp:
                 raise BringupError(f"AMPLIFIER refused FaultReset: {results[-1].name} "
                                    f"(faults {status.faults!r})") from None
             raise
+        # An Emergency frame the amplifier sent when it latched these faults is answered by the
+        # accepted reset; an emergency still active shows again in the fresh status's faults.
+        self.nodes.emergency = ""
         return self.sync_until_fresh()
 
     def sync_until_fresh(self) -> AmpStatus:

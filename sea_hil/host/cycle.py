@@ -9,6 +9,7 @@ bus).  No bus, clock or log in here.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -101,7 +102,10 @@ class ControlCycle:
             amp_status_ok=st is not None,
             rejected_commands_delta=rejected_delta,
             emergency=health.emergency, bus_error=health.bus_error,
-            overrun=overrun, E_p=output.E_p, P_act=output.P_act, active=output.active,
+            overrun=overrun, E_p=output.E_p, P_act=output.P_act, delivered=output.delivered,
+            available=output.available,
+            power_excess=0.0 if math.isnan(output.power_excess) else output.power_excess,
+            active=output.active,
             stalled=health.stalled)
         return output, self.supervisor.step(obs)
 

@@ -167,6 +167,8 @@ class Driver:
                 if woke - last_bus_check >= 1.0:
                     self._check_bus_state()
                     last_bus_check = woke
+                if decision.notice:  # a limit violated with limit_action log: the run goes on
+                    self._event("WARNING", decision.notice)
                 if decision.changed:
                     level = "INFO" if sup.reason in NORMAL_REASONS else "WARNING"
                     self._event(level, f"supervisor -> {decision.state.value}: "

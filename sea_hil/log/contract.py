@@ -172,6 +172,13 @@ TOPICS: dict[str, TopicSpec] = {
             "active": _f(_BOOL, "the monitor observes active behaviour"),
             "energy_max": _f(_NUM, "E_p^max in force, J", "no energy limit in force (modulation off)"),
             "power_max": _f(_NUM, "P_act^max in force, W", "no power limit in force (modulation off)"),
+            "E_avail": _f(_NUM, "energy the load could still receive: spring tau^2/2k + the rendered "
+                                "field's work back to 0, J"),
+            "delivered": _f(_NUM, "energy delivered to the load in the current excursion of P_act > 0, J"),
+            "available": _f(_NUM, "E_avail when that excursion began, J (the energy check: delivered <= "
+                                  "available (1 + margin))"),
+            "power_excess": _f(_NUM, "int (P_act - P_max)+ dt over supervisor.power_excess_window, J",
+                               "no power limit in force (modulation off)"),
         })),
     "/safety/supervisor": TopicSpec("sea_hil.Supervisor", _object_schema(
         "sea_hil.Supervisor", "supervisor state, on every change and at 1 Hz", {

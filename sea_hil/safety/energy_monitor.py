@@ -195,3 +195,63 @@ class EnergyMonitor:
         if self._exchanged > tol:
             return CONSERVATIVE
         return PASSIVE
+
+
+class LimitMonitor:
+    """The physical quantities the supervisor's energy and power checks judge (J, W, s).
+
+    * ``power_excess``: ``int (P_act - P_max)+ dt`` over the last ``window`` s -- what a power
+      excursion above the limit delivered too much; a release lasts ~0.1 s, so a check on the
+      time above the limit alone could never trip.
+    * ``delivered``: the energy the load has received in the current excursion of ``P_act > 0``
+      (from the first cycle of positive power to the next cycle without), and ``available``: the
+      energy it could still receive when that excursion began, the spring's ``tau^2 / 2k`` plus
+      the work the rendered field does on the way back (``ImpedanceLaw.potential``), plus what a
+      moving reference puts in during it (``tau q*_dot``, where positive: tracking is work by
+      design).  More delivered than was available means energy came from elsewhere: the actuator
+      drove the load.
+
+    Ring buffer preallocated; no per-cycle allocation.
+    """
+
+    __slots__ = ("_head", "_period", "_ring", "_sum", "available", "delivered", "power_max")
+
+    def __init__(self, period: float, window: float, power_max: float) -> None:
+        self._period = period
+        self.power_max = power_max
+        self._ring = [0.0] * max(1, round(window / period))
+        self.reset()
+
+    def reset(self) -> None:
+        """No excursion in progress, an empty window."""
+        self._head = 0
+        self._sum = 0.0
+        for i in range(len(self._ring)):
+            self._ring[i] = 0.0
+        self.delivered = 0.0
+        self.available = 0.0
+
+    @property
+    def power_excess(self) -> float:
+        """J above P_max over the window."""
+        return self._sum
+
+    def update(self, P_act: float, available_now: float, reference_power: float = 0.0) -> None:
+        """One cycle: actuation power (W), the energy the load could receive now (J) and the
+        power the reference's motion puts into the rendered spring (W, ``tau q*_dot``)."""
+        h = self._period
+        excess = (P_act - self.power_max) * h if P_act > self.power_max else 0.0
+        ring, head = self._ring, self._head
+        self._sum += excess - ring[head]
+        ring[head] = excess
+        self._head = (head + 1) % len(ring)
+        if self._sum < 0.0:  # round-off
+            self._sum = 0.0
+        if P_act > 0.0:
+            if self.delivered == 0.0:
+                self.available = available_now
+            self.delivered += P_act * h
+            if reference_power > 0.0:
+                self.available += reference_power * h
+        else:
+            self.delivered = 0.0

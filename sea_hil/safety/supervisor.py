@@ -19,7 +19,7 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
-from sea_hil.config.model import Config, SafetyMode
+from sea_hil.config.model import Config, LimitAction, SafetyMode
 from sea_hil.protocol.units import EncoderScale
 from sea_hil.safety.plausibility import MomentumCheck
 
@@ -120,6 +120,9 @@ class Observation:
     overrun: bool = False
     E_p: float = 0.0
     P_act: float = 0.0
+    delivered: float = 0.0  # J delivered to the load in the current excursion (LimitMonitor)
+    available: float = 0.0  # J the load could receive when that excursion began
+    power_excess: float = 0.0  # J above P_max over the power check's window
     active: bool = False
     stalled: bool = False
 
@@ -135,6 +138,8 @@ class Decision:
     torque_enabled: bool  # False: the command this cycle must disable the amplifier
     dissipative_stop: bool  # True: run the controller in category-1 stop mode
     changed: bool  # a transition happened in this step
+    #: a limit violation that only logs (limit_action log) and began this cycle: the text to log
+    notice: str = ""
 
 
 class Supervisor:
@@ -151,12 +156,18 @@ class Supervisor:
         self.max_torque = sup.max_torque
         self.stop_duration = sup.category1_duration
         self.user_stop_category = sup.user_stop_category
-        self.violation_time = sup.energy_violation_time
         self.stop_on_active = sup.stop_active_behaviour
         safety = config.controller.safety
-        limits_on = safety.modulation is not SafetyMode.OFF and safety.energy_max > 0 and safety.power_max > 0
-        self.energy_limit = safety.energy_max * (1 + sup.energy_margin) if limits_on else None
-        self.power_limit = safety.power_max * (1 + sup.energy_margin) if limits_on else None
+        self.limits_on = safety.modulation is not SafetyMode.OFF and safety.power_max > 0
+        self.energy_margin = sup.energy_margin
+        #: the energy check's allowance beyond the margin: the monitor's quantisation (J)
+        self.energy_tolerance = config.controller.monitor.tolerance
+        #: J above P_max in the window that trips the power check
+        self.power_budget = sup.energy_margin * safety.power_max * sup.power_excess_window
+        action = sup.limit_action
+        if action is LimitAction.AUTO:
+            action = LimitAction.STOP if safety.modulation is SafetyMode.RELEASE_AWARE else LimitAction.LOG
+        self.limits_stop = action is LimitAction.STOP
         friction = config.rig.plant.friction
         self.momentum = MomentumCheck(
             config.rig.plant.motor_inertia, self.period, sup.model_check_window, sup.model_check_tolerance,
@@ -172,8 +183,8 @@ class Supervisor:
     def _reset_counters(self) -> None:
         self.missed = 0
         self.overruns = 0
-        self._energy_since: float | None = None
-        self._power_since: float | None = None
+        self._violating: set[Reason] = set()  # log-only violations in progress (one notice each)
+        self._notice = ""
         self._last_q: float | None = None
         self._last_theta: float | None = None
         self._gap = 1
@@ -189,10 +200,11 @@ class Supervisor:
         self.transitions.append((t, state, reason, text))
 
     def _decision(self, changed: bool) -> Decision:
+        notice, self._notice = self._notice, ""
         return Decision(
             state=self.state, reason=self.reason, text=self.text, stop_category=self.stop_category,
             torque_enabled=self.state in (State.RUNNING, State.STOPPING),
-            dissipative_stop=self.state is State.STOPPING, changed=changed)
+            dissipative_stop=self.state is State.STOPPING, changed=changed, notice=notice)
 
     def start_bringup(self, t: float) -> Decision:
         """INIT -> BRINGUP."""
@@ -319,29 +331,35 @@ class Supervisor:
         return None
 
     def _category1(self, obs: Observation) -> tuple[Reason, str] | None:
-        t = obs.t
         self.overruns = self.overruns + 1 if obs.overrun else 0
         if self.overruns >= self.max_overruns:
             return Reason.LOOP_OVERRUN, f"{self.overruns} consecutive loop overruns"
         if self.stop_on_active and obs.active:
             return Reason.ACTIVE_BEHAVIOUR, "passivity monitor observed active behaviour (eq. 2)"
-        if self.energy_limit is not None:
-            self._energy_since = _since(self._energy_since, obs.E_p > self.energy_limit, t)
-            if self._energy_since is not None and t - self._energy_since >= self.violation_time:
-                return Reason.ENERGY_LIMIT, (
-                    f"E_p {obs.E_p:.3f} J above {self.energy_limit:.3f} J for "
-                    f"{t - self._energy_since:.3f} s despite modulation")
-        if self.power_limit is not None:
-            self._power_since = _since(self._power_since, obs.P_act > self.power_limit, t)
-            if self._power_since is not None and t - self._power_since >= self.violation_time:
-                return Reason.POWER_LIMIT, (
-                    f"P_act {obs.P_act:.3f} W above {self.power_limit:.3f} W for "
-                    f"{t - self._power_since:.3f} s despite modulation")
+        if self.limits_on:
+            for reason, text in self._limit_violations(obs):
+                if self.limits_stop:
+                    return reason, text
+                if reason not in self._violating:  # log-only: one notice per violation
+                    self._violating.add(reason)
+                    self._notice = f"{reason.name} (limit_action log, the run goes on): {text}"
         return None
 
-
-def _since(start: float | None, violated: bool, t: float) -> float | None:
-    """Start time of an ongoing violation, or None."""
-    if not violated:
-        return None
-    return t if start is None else start
+    def _limit_violations(self, obs: Observation) -> list[tuple[Reason, str]]:
+        """The energy and power checks on the physical quantities of ``LimitMonitor``."""
+        found = []
+        allowed = obs.available * (1.0 + self.energy_margin) + self.energy_tolerance
+        if obs.delivered > allowed:
+            found.append((Reason.ENERGY_LIMIT, (
+                f"the load received {obs.delivered:.3f} J in this excursion, more than the "
+                f"{obs.available:.3f} J the spring and the rendered field held when it began "
+                f"(+{self.energy_margin:.0%}): energy came from the actuator")))
+        else:
+            self._violating.discard(Reason.ENERGY_LIMIT)
+        if obs.power_excess > self.power_budget:
+            found.append((Reason.POWER_LIMIT, (
+                f"P_act above P_max delivered {obs.power_excess * 1e3:.2f} mJ too much within the power "
+                f"check's window, budget {self.power_budget * 1e3:.2f} mJ (energy_margin x P_max x window)")))
+        else:
+            self._violating.discard(Reason.POWER_LIMIT)
+        return found
