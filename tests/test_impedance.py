@@ -3,12 +3,13 @@
 import math
 
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sea_hil.config.loading import load_config
 from sea_hil.control.impedance import (
     ImpedanceLaw,
+    field_potential,
     impedance_torque,
     limited_damping,
     limited_stiffness,
@@ -30,6 +31,7 @@ def test_eq16_18_hand_values():
     assert virtual_energy(0.2755, 2.0) == pytest.approx(0.551)
     assert nominal_damping(0.2755, M, 1.0) == pytest.approx(2 * M * math.sqrt(0.2755 / M))
     assert nominal_damping(0.0, M, 1.0) == 0.0
+    assert nominal_damping(0.2755, M, 0.7) == pytest.approx(2 * M * 0.7 * math.sqrt(0.2755 / M))
 
 
 def test_eq17_switching_boundary():
@@ -55,6 +57,7 @@ def test_eq19_switching_boundary_and_guard():
     assert limited_damping(0.0, 5.0, K, D_bar, P_MAX) == (D_bar, False)
 
 
+@settings(max_examples=300)
 @given(st.floats(-10, 10), st.floats(-50, 50))
 def test_monotone_and_limits_hold(q, v):
     K, _ = limited_stiffness(q, K_NOM, E_MAX)
@@ -92,5 +95,138 @@ def test_table1_rejects_mixed_cells(e, p):
     if p == 0.0:  # (19) has no finite D: refused even when the unsafe cells are allowed
         with pytest.raises(ConfigError, match="without bound"):
             load_config(overrides=unsafe)
-    else:
-        load_config(overrides=unsafe)
+        return
+    # the allowed mixed cell (E_max = 0, P_max > 0) applies the literal law (17)/(19): K = 0 at any
+    # deflection (no energy may be stored), D_bar(0) = 0, and (19) with K = 0 never raises D
+    law = _law(*unsafe)
+    assert law.mode == "passive"
+    for q, v in ((1.0, -2.0), (-0.3, 5.0), (2.0, 0.0)):
+        K, D, D_bar, e_lim, p_lim, mode = law.gains(q, v, False)
+        assert (K, D, D_bar, e_lim, p_lim, mode) == (0.0, 0.0, 0.0, True, False, "passive")
+    assert law.gains(0.0, 1.0, False)[0] == K_NOM  # no deflection, no energy: the nominal K
+
+
+def test_eq17_at_exactly_e_max_is_not_limited():
+    # "K_nominal e^2 / 2 > E_max": at exactly E_max nothing is reduced (exact binary values)
+    assert limited_stiffness(1.0, 0.5, 0.25) == (0.5, False)
+    assert limited_stiffness(-1.0, 0.5, 0.25) == (0.5, False)
+    assert limited_stiffness(-2.0, 0.5, 0.25) == (0.125, True)
+
+
+def test_eq19_at_exactly_p_max_and_slow_releases():
+    # released power -K e e_dot - D_bar e_dot^2 of exactly P_max: not limited (exact binary values)
+    assert limited_damping(-1.0, 1.0, 1.0, 0.5, 0.5) == (0.5, False)
+    # a slow release (|e_dot| < 1) above P_max: D solves -K e e_dot - D e_dot^2 = P_max
+    for e, e_dot in ((-2.0, 0.5), (2.0, -0.5), (-0.5, 0.8)):
+        K, D_bar, P = 0.3, 0.01, 0.02
+        D, lim = limited_damping(e, e_dot, K, D_bar, P)
+        assert lim and pytest.approx(-(K * e * e_dot + P) / e_dot**2) == D
+        assert -K * e * e_dot - D * e_dot**2 == pytest.approx(P)
+    # absorbing (e and e_dot of the same sign) never raises D
+    assert limited_damping(2.0, 3.0, 0.3, 0.01, 0.02) == (0.01, False)
+
+
+def test_eq19_guard_against_underflow_keeps_d_bar():
+    # |e_dot| so small that e_dot^2 underflows to 0 while -K e e_dot > P_max = 0: D_bar, no division
+    assert (1e-170) ** 2 == 0.0
+    assert limited_damping(-1.0, 1e-170, K_NOM, 0.04, 0.0) == (0.04, False)
+
+
+def _numeric_potential(x, K, E, cap=math.inf):
+    """int_0^x min(K s, cap, 2 E / s) ds by quadrature (the field of (17) with the cap)."""
+    from scipy.integrate import quad
+
+    q_s = math.sqrt(2 * E / K)
+    corners = sorted({c for c in (q_s, cap / K, 2 * E / cap if cap > 0 else math.inf) if 0 < c < x})
+    return quad(lambda s: min(K * s, cap, 2 * E / s), 0.0, x, points=corners or None, limit=200)[0]
+
+
+@pytest.mark.parametrize("cap", [math.inf, 0.37, 0.155, 0.05])
+@pytest.mark.parametrize("x", [0.1, 0.5, 1.0, 1.347, 2.0, 3.89, 6.0])
+def test_field_potential_is_the_work_of_the_rendered_field(x, cap):
+    # independent of the closed form: the work of |tau*| = min(K x, cap, 2 E_max / x) back to 0
+    assert field_potential(x, K_NOM, E_MAX, cap) == pytest.approx(_numeric_potential(x, K_NOM, E_MAX, cap),
+                                                                  rel=1e-7)
+
+
+def test_field_potential_of_nothing_is_nothing():
+    assert field_potential(0.0, K_NOM, E_MAX) == 0.0
+    assert field_potential(-1.0, K_NOM, E_MAX) == 0.0  # the caller passes |e|
+    assert field_potential(1.0, 0.0, E_MAX) == 0.0  # no stiffness, no field
+    assert field_potential(1.0, -0.1, E_MAX) == 0.0
+
+
+def test_max_modulated_damping_is_attained_and_bounds_every_command():
+    # (19) with K from (17): D = (a |e_dot| - P_max) / e_dot^2, a = K |e| <= sqrt(2 E_max K_nominal)
+    # at the switching deflection; the largest D is at |e_dot| = 2 P_max / a: a^2 / (4 P_max)
+    D_bar = nominal_damping(K_NOM, M, 1.0)
+    bound = max_modulated_damping(K_NOM, E_MAX, P_MAX, D_bar)
+    q_s = math.sqrt(2 * E_MAX / K_NOM)
+    a = K_NOM * q_s
+    K, _ = limited_stiffness(q_s, K_NOM, E_MAX)
+    D, lim = limited_damping(q_s, -2 * P_MAX / a, K, nominal_damping(K, M, 1.0), P_MAX)
+    assert lim and bound == pytest.approx(D, rel=1e-9)
+    assert bound == pytest.approx(E_MAX * K_NOM / (2 * P_MAX))
+    worst = 0.0
+    for i in range(1, 200):
+        e = 0.05 * i
+        K, _ = limited_stiffness(e, K_NOM, E_MAX)
+        for j in range(1, 200):
+            v = -0.05 * j
+            worst = max(worst, limited_damping(e, v, K, nominal_damping(K, M, 1.0), P_MAX)[0])
+    assert worst <= bound * (1 + 1e-9) and worst > 0.98 * bound
+    # a nominal damping above it is the bound; without P_max none (E_max > 0) or D_bar (E_max = 0)
+    assert max_modulated_damping(K_NOM, E_MAX, P_MAX, 10.0) == 10.0
+    assert max_modulated_damping(K_NOM, E_MAX, 0.0, D_bar) == math.inf
+    assert max_modulated_damping(K_NOM, 0.0, 0.0, D_bar) == D_bar
+    assert max_modulated_damping(K_NOM, 0.0, P_MAX, D_bar) == D_bar
+
+
+def _capped(cap, *overrides):
+    cfg = load_config(overrides=list(overrides))
+    return ImpedanceLaw(cfg.rig, cfg.controller, cfg.supervisor.category1_damping, hold_cap=cap)
+
+
+def test_gains_of_the_modulated_law():
+    law = _law()
+    K, D, D_bar, e_lim, p_lim, mode = law.gains(3.0, 0.0, False)
+    assert pytest.approx(2 * E_MAX / 9) == K and e_lim and not p_lim and mode == "passive"
+    assert D_bar == pytest.approx(nominal_damping(K, M, 1.0)) and D_bar == D
+    K, D, D_bar, e_lim, p_lim, _ = law.gains(0.1, -0.01, False)  # small: nominal
+    assert (K, e_lim, p_lim) == (K_NOM, False, False)
+    assert D == D_bar == pytest.approx(nominal_damping(K_NOM, M, 1.0))
+    K, D, D_bar, e_lim, p_lim, _ = law.gains(1.0, -3.0, False)  # fast release: power limited
+    assert p_lim and D_bar < D and pytest.approx(P_MAX) == -K * 1.0 * -3.0 - D * 9.0
+
+
+def test_gains_in_stop_off_and_dissipative_modes_name_their_limits():
+    cfg = load_config()
+    assert _law().gains(2.0, -5.0, True) == (0.0, cfg.supervisor.category1_damping, 0.0, True, False, "stop")
+    off = _law("controller.safety.modulation=off").gains(3.0, -50.0, False)
+    D_bar = nominal_damping(K_NOM, M, 1.0)
+    assert off == (K_NOM, pytest.approx(D_bar), pytest.approx(D_bar), False, False, "off")
+    diss = _law("controller.safety.energy_max=0", "controller.safety.power_max=0").gains(2.0, -5.0, False)
+    assert diss == (0.0, cfg.controller.safety.dissipative_damping, 0.0, True, False, "dissipative")
+
+
+@pytest.mark.parametrize("e", [2.0, -2.0, 0.9, -0.9])
+def test_the_hold_cap_limits_the_torque_either_way(e):
+    cap = 0.155
+    K, _, D_bar, e_lim, _, _ = _capped(cap).gains(e, 0.0, False)
+    assert K * abs(e) == pytest.approx(cap) and e_lim
+    assert D_bar == pytest.approx(nominal_damping(K, M, 1.0))
+    K, _, _, e_lim, _, _ = _capped(cap).gains(0.1 * math.copysign(1, e), 0.0, False)  # below the cap
+    assert (K, e_lim) == (K_NOM, False)
+    exact = _capped(K_NOM * 0.5).gains(0.5, 0.0, False)  # exactly the cap: not limited
+    assert exact[0] == K_NOM and not exact[3]
+
+
+def test_potential_by_mode():
+    cap = 0.155
+    for e in (2.0, -2.0, 0.3, -0.3):
+        x = abs(e)
+        assert _law("controller.safety.modulation=off").potential(e) == pytest.approx(0.5 * K_NOM * x * x)
+        assert _law().potential(e) == pytest.approx(field_potential(x, K_NOM, E_MAX))
+        assert _capped(cap).potential(e) == pytest.approx(field_potential(x, K_NOM, E_MAX, cap))
+        assert _law("controller.safety.energy_max=0", "controller.safety.power_max=0").potential(e) == 0.0
+    assert _law().potential(-3.0) > _law().potential(-2.0) > 0.0
