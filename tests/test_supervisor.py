@@ -187,14 +187,50 @@ def test_limit_action_stop_stops_the_papers_law_too(config):
     assert d.state is State.STOPPING and d.reason is Reason.ENERGY_LIMIT
 
 
-def test_energy_watchdog_is_off_without_modulation(config):
-    sup = running(config, ["controller.safety.modulation=off"])
+#: observations every limit check must judge a violation: far more delivered than available,
+#: and a power excess far beyond the budget
+VIOLATING = {"delivered": 9.0, "available": 0.1, "power_excess": 1.0}
+
+
+@pytest.mark.parametrize(("overrides", "stops"), [
+    (["controller.safety.modulation=off"], False),
+    (["controller.safety.modulation=off", "supervisor.limit_action=stop"], False),
+    # Table I's strictly dissipative cell (E_max = P_max = 0): no limit to judge against
+    (["controller.safety.energy_max=0", "controller.safety.power_max=0", "supervisor.limit_action=stop"],
+     False),
+    (["supervisor.limit_action=stop"], True),  # the same observations with modulation on do stop
+])
+def test_energy_watchdog_is_off_without_modulation(config, overrides, stops):
+    sup = running(config, overrides)
     t = 0.0
     for _ in range(400):
         t += config.rig.period
-        d = sup.step(Observation(t=t, E_p=0.7, P_act=3.3, delivered=9.0, available=0.1, power_excess=1.0))
-        assert not d.notice
-    assert sup.state is State.RUNNING
+        d = sup.step(Observation(t=t, E_p=0.7, P_act=3.3, **VIOLATING))
+        if stops:
+            assert d.state is State.STOPPING and d.reason in (Reason.ENERGY_LIMIT, Reason.POWER_LIMIT)
+            return
+        assert not d.notice and d.state is State.RUNNING
+    assert sup.state is State.RUNNING and not stops
+
+
+def test_the_papers_law_logs_an_energy_violation_each_time_it_begins(config):
+    sup = running(config)  # limit_action auto, modulation on: log
+    notices = []
+    for i in range(12):
+        bad = 3 <= i < 6 or 9 <= i < 11
+        d = sup.step(Observation(t=0.005 * (i + 1), delivered=1.0 if bad else 0.0, available=0.1))
+        assert d.state is State.RUNNING
+        notices += [d.notice] if d.notice else []
+    assert len(notices) == 2 and all(n.startswith("ENERGY_LIMIT (limit_action log") for n in notices)
+
+
+def test_limit_checks_trip_only_beyond_their_allowance(config):
+    # "more than": exactly the allowance is still fine
+    sup = running(config, STOP)
+    margin, tol = config.supervisor.energy_margin, config.controller.monitor.tolerance
+    budget = margin * config.controller.safety.power_max * config.supervisor.power_excess_window
+    at = Observation(t=0.005, delivered=0.2 * (1.0 + margin) + tol, available=0.2, power_excess=budget)
+    assert sup.step(at).state is State.RUNNING
 
 
 def test_active_behaviour_stops(config):
@@ -231,7 +267,209 @@ def test_an_operator_stop_takes_the_configured_category(config, category):
         assert sup.step(Observation(t=t_end)).state is State.SAFE
 
 
+#: The category of every stop (README, "Safety notes"): torque off at once when the rig's state
+#: or the link to it cannot be trusted; a controlled stop when the control itself misbehaves.
+CATEGORY_0 = {Reason.FEEDBACK_LOST, Reason.ENCODER_ERROR, Reason.IMPLAUSIBLE_ENCODER_STEP,
+              Reason.IMPLAUSIBLE_TORQUE, Reason.MOMENTUM_MISMATCH, Reason.HEARTBEAT_LOST,
+              Reason.AMPLIFIER_FAULT, Reason.AMPLIFIER_REJECTED_COMMANDS, Reason.AMPLIFIER_NOT_ENABLED,
+              Reason.EMERGENCY, Reason.BUS_ERROR, Reason.STALL, Reason.EXCEPTION}
+CATEGORY_1 = {Reason.LOOP_OVERRUN, Reason.ENERGY_LIMIT, Reason.POWER_LIMIT, Reason.ACTIVE_BEHAVIOUR}
+
+
 def test_every_fault_reason_has_a_stop_category():
-    for reason in Reason:
-        if reason.value >= 10:
-            assert reason in STOP_CATEGORY, reason
+    faults = {r for r in Reason if r.value >= 10}
+    assert faults == CATEGORY_0 | CATEGORY_1
+    assert all(STOP_CATEGORY[r] == 0 for r in CATEGORY_0)
+    assert all(STOP_CATEGORY[r] == 1 for r in CATEGORY_1)
+
+
+@pytest.mark.parametrize("reason", sorted(CATEGORY_0 | CATEGORY_1))
+def test_each_stop_reason_takes_its_category(config, reason):
+    sup = running(config)
+    d = sup.trip(0.5, reason, "stop")
+    assert d.changed and d.reason is reason and d.text == "stop"
+    seen = (d.state, d.stop_category, d.torque_enabled, d.dissipative_stop)
+    if reason in CATEGORY_0:
+        assert seen == (State.SAFE, 0, False, False)
+    else:
+        assert seen == (State.STOPPING, 1, True, True)
+
+
+def test_a_stop_for_a_reason_without_a_category_is_torque_off_at_once(config):
+    sup = running(config)  # fail safe: an unlisted reason is not a controlled stop
+    d = sup.trip(0.5, Reason.BRINGUP_STARTED, "odd")
+    assert (d.state, d.stop_category, d.torque_enabled) == (State.SAFE, 0, False)
+
+
+def test_a_fresh_supervisor_has_no_reason_and_no_state(config):
+    sup = Supervisor(config, HEARTBEAT)
+    assert (sup.state, sup.reason, sup.text, sup.stop_category, sup.transitions) == (
+        State.INIT, Reason.NONE, "", None, [])
+    d = sup.step(Observation(t=0.0, amp_fault=True))  # no watchdog before running
+    assert d.state is State.INIT and not d.changed and not d.torque_enabled
+    d = sup.start_bringup(0.0)
+    assert d.changed and d.state is State.BRINGUP and not d.torque_enabled
+
+
+def test_no_watchdog_judges_during_bring_up(config):
+    # bring-up has its own checks with named errors; the run's watchdogs start when it is complete
+    sup = Supervisor(config, HEARTBEAT)
+    sup.start_bringup(0.0)
+    for obs in (Observation(t=0.005, amp_fault=True), Observation(t=0.01, feedback_ok=False),
+                Observation(t=0.015, tau=10.0)):
+        d = sup.step(obs)
+        assert d.state is State.BRINGUP and not d.changed
+    d = sup.bringup_complete(0.02)
+    assert d.changed and d.state is State.RUNNING and d.torque_enabled and not d.dissipative_stop
+
+
+def test_safe_keeps_its_first_reason(config):
+    sup = running(config)
+    sup.trip(0.5, Reason.HEARTBEAT_LOST, "first")
+    for reason in (Reason.AMPLIFIER_FAULT, Reason.LOOP_OVERRUN, Reason.END_OF_RUN):
+        d = sup.trip(0.6, reason, "later")
+        assert (d.state, d.reason, d.text, d.changed) == (State.SAFE, Reason.HEARTBEAT_LOST, "first", False)
+    assert sup.torque_off_now(0.7, "now").changed is False
+    assert sup.state is State.SAFE and sup.text == "first"
+
+
+def test_a_category_1_request_during_a_stop_is_ignored(config):
+    sup = running(config)
+    dur = config.supervisor.category1_duration
+    sup.trip(1.0, Reason.LOOP_OVERRUN, "overruns")
+    d = sup.trip(1.2, Reason.POWER_LIMIT, "power")
+    assert (d.state, d.reason, d.text, d.stop_category, d.changed) == (
+        State.STOPPING, Reason.LOOP_OVERRUN, "overruns", 1, False)
+    # the stop keeps the first request's timing: torque off category1_duration after it
+    d = sup.step(Observation(t=1.0 + 0.5 * dur))
+    assert d.state is State.STOPPING and not d.changed and d.dissipative_stop
+    d = sup.step(Observation(t=1.0 + dur))
+    assert d.state is State.SAFE and d.changed and d.reason is Reason.LOOP_OVERRUN
+    assert d.stop_category == 1 and "controlled stop complete" in d.text
+    assert not sup.step(Observation(t=1.0 + dur + 0.005)).changed
+
+
+def test_a_category_1_request_outside_running_turns_torque_off_at_once(config):
+    # a controlled stop needs a running control loop; without one torque goes off
+    sup = Supervisor(config, HEARTBEAT)
+    sup.start_bringup(0.0)
+    d = sup.trip(0.1, Reason.LOOP_OVERRUN, "overruns")
+    assert (d.state, d.stop_category, d.torque_enabled) == (State.SAFE, 1, False)
+
+
+def test_torque_off_now_ends_a_controlled_stop_only(config):
+    sup = running(config)
+    d = sup.torque_off_now(0.1, "hurry")  # nothing in progress: no change
+    assert d.state is State.RUNNING and not d.changed
+    sup.trip(0.2, Reason.ACTIVE_BEHAVIOUR, "active")
+    d = sup.torque_off_now(0.3, "hurry")
+    assert (d.state, d.reason, d.stop_category, d.changed, d.torque_enabled) == (
+        State.SAFE, Reason.ACTIVE_BEHAVIOUR, 1, True, False)
+    assert d.text == "active; hurry"
+    assert sup.transitions[-1] == (0.3, State.SAFE, Reason.ACTIVE_BEHAVIOUR, "active; hurry")
+
+
+def test_reset_clears_the_stop_and_a_new_bring_up_starts_fresh(config):
+    sup = running(config)
+    sup.trip(0.5, Reason.LOOP_OVERRUN, "overruns")
+    sup.torque_off_now(0.6, "hurry")
+    d = sup.reset(1.0, cause_gone=True)
+    assert d.changed and d.stop_category is None and d.state is State.BRINGUP
+    assert d.text == "reset after LOOP_OVERRUN" and not d.torque_enabled
+    assert not sup.reset(1.1, cause_gone=True).changed  # only from SAFE
+
+
+def test_a_restart_forgets_the_samples_before_the_stop(config):
+    # after a stop, reset and bring-up the first samples start new histories: the flywheel and the
+    # load may have moved while torque was off (no encoder step, no momentum imbalance)
+    sup = running(config)
+    h = config.rig.period
+    t = 0.0
+    for _ in range(30):
+        t += h
+        assert sup.step(Observation(t=t)).state is State.RUNNING
+    sup.trip(t, Reason.AMPLIFIER_FAULT, "fault")
+    sup.reset(t + 0.5, cause_gone=True)
+    sup.bringup_complete(t + 0.6)
+    t += 1.0
+    v = 10.0  # rad/s, coasting: no torque, constant speed
+    for n in range(40):
+        theta = 2.0 + v * n * h
+        d = sup.step(Observation(t=t + n * h, q=theta, theta=theta))
+        assert d.state is State.RUNNING, d.text
+
+
+def test_a_missed_sample_restarts_the_momentum_window(config):
+    # what happened in a gap is not judged: the flywheel may have been accelerated by the command
+    # of the bridged period, which no sample shows; the window starts again after the gap
+    sup = running(config)
+    h = config.rig.period
+    for n in range(1, 20):
+        assert sup.step(Observation(t=n * h)).state is State.RUNNING  # at rest
+    t = 20 * h
+    assert sup.step(Observation(t=t, feedback_ok=False)).state is State.RUNNING
+    v = 10.0
+    for n in range(1, 40):
+        theta = v * n * h
+        d = sup.step(Observation(t=t + n * h, q=theta, theta=theta))
+        assert d.state is State.RUNNING, d.text
+
+
+def test_a_stuck_motor_encoder_under_torque_is_a_momentum_mismatch(config):
+    # eq. (3): a net torque of 0.3 Nm must move the flywheel; an encoder that shows no motion is wrong
+    sup = running(config)
+    h = config.rig.period
+    for n in range(1, 40):
+        d = sup.step(Observation(t=n * h, tau_m_applied=0.3))
+        if d.state is not State.RUNNING:
+            break
+    assert (d.state, d.reason, d.stop_category) == (State.SAFE, Reason.MOMENTUM_MISMATCH, 0)
+    assert "momentum" in d.text
+    window = round(config.supervisor.model_check_window / h)
+    assert n <= window + 2, "judged as soon as the window is full"
+
+
+def test_the_momentum_balance_holds_for_a_flywheel_accelerated_by_its_torque(config):
+    sup = running(config)
+    h, B = config.rig.period, config.rig.plant.motor_inertia
+    u = 0.05  # Nm: theta = u t^2 / (2 B), sampled at t = n h; the mean torque over each period is u
+    for n in range(1, 60):
+        t = n * h
+        d = sup.step(Observation(t=t, theta=u * t * t / (2 * B), tau_m_applied=u))
+        assert d.state is State.RUNNING, d.text
+
+
+@pytest.mark.parametrize("tau", [-3.01, 3.01, -5.0])
+def test_implausible_torque_is_judged_on_its_magnitude(config, tau):
+    sup = running(config)
+    d = sup.step(Observation(t=0.005, tau=tau))
+    assert (d.state, d.reason, d.stop_category) == (State.SAFE, Reason.IMPLAUSIBLE_TORQUE, 0)
+
+
+@pytest.mark.parametrize("tau", [-3.0, 3.0, -2.9])
+def test_torque_up_to_max_torque_is_plausible(config, tau):
+    assert config.supervisor.max_torque == 3.0
+    sup = running(config)
+    assert sup.step(Observation(t=0.005, tau=tau)).state is State.RUNNING
+
+
+def test_heartbeat_of_exactly_the_timeout_is_not_lost(config):
+    sup = running(config)
+    assert sup.step(Observation(t=0.005, heartbeat_age=sup.heartbeat_timeout)).state is State.RUNNING
+
+
+@pytest.mark.parametrize("which", ["q", "theta"])
+@pytest.mark.parametrize("direction", [1.0, -1.0])
+def test_encoder_steps_are_judged_both_ways_and_at_most_the_physical_limit(config, which, direction):
+    sup = running(config)
+    dt = config.rig.period
+    limit = config.supervisor.max_velocity * dt
+    start = {"q": 1.0, "theta": 1.0}
+    assert sup.step(Observation(t=dt, **start)).state is State.RUNNING
+    assert sup.step(Observation(t=2 * dt, **start)).state is State.RUNNING  # away from zero, at rest
+    moved = {**start, which: start[which] + direction * limit}  # exactly the limit: possible
+    assert sup.step(Observation(t=3 * dt, **moved)).state is State.RUNNING
+    jumped = {**moved, which: moved[which] + direction * 1.01 * limit}
+    d = sup.step(Observation(t=4 * dt, **jumped))
+    assert (d.state, d.reason) == (State.SAFE, Reason.IMPLAUSIBLE_ENCODER_STEP)
+    assert ("load encoder" if which == "q" else "motor encoder") in d.text
