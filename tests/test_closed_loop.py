@@ -1,34 +1,60 @@
 """Closed loop with the plant, lockstep, with the command latencies the stability check covers."""
 
+import math
+
 import pytest
 from closed_loop_harness import run_scenario
 
-from sea_hil.config.loading import load_config
+from sea_hil.config.loading import load_config, load_scenario
+from sea_hil.control.controller import SafetyController, Sample, resolve_held
+from sea_hil.protocol.units import EncoderScale
+from sea_hil.rig.plant import Plant
+from sea_hil.rig.world import World
 
 
 def _after(run, t0):
     return [(o, tr) for o, tr in zip(run.outputs, run.truths, strict=True) if tr.t >= t0]
 
 
+#: Sec. IV with modulation: "the peak of almost 0.6 W is a significant reduction over the earlier
+#: >3.3 W without impedance modulation"; the power "converges quickly" (back under P_max within 1 s)
+PAPER_PEAK_ON = 0.6  # W
+CONVERGED_AFTER = 1.0  # s
+
+
+def _held_energy(run) -> float:
+    """The rendered spring's energy 1/2 |tau q| from the plant's true states while the hand holds
+    the load still out of equilibrium: what the load really feels, not the law's E_p."""
+    held = [0.5 * abs(tr.tau * tr.q) for tr in run.truths if abs(tr.q_dot) < 0.05 and abs(tr.q) > 0.5]
+    assert held, "the scenario holds the load out of equilibrium"
+    return max(held)
+
+
+def _check_release_power(cfg, run) -> None:
+    """Every release of the modulated law: the true peak P_act at most the paper's, D raised by
+    (19) during it, and back under P_max within CONVERGED_AFTER until the next pull."""
+    P_max = cfg.controller.safety.power_max
+    releases = run.release_times
+    for i, r in enumerate(releases):
+        end = releases[i + 1] - 2.0 if i + 1 < len(releases) else math.inf
+        peak = max(tr.P_act for tr in run.truths if r <= tr.t < r + CONVERGED_AFTER)
+        assert P_max < peak <= PAPER_PEAK_ON, (r, peak)  # briefly above the limit, as in the paper
+        assert any(o.power_limited for o in run.outputs if r <= o.t < r + 0.3), "(19) raised D"
+        late = [tr.P_act for tr in run.truths if r + CONVERGED_AFTER <= tr.t < end]
+        assert late and max(late) <= P_max, (r, max(late))
+
+
 def test_modulation_on_limits_energy_and_power():
     cfg = load_config()
     run = run_scenario(cfg)
     E_max = cfg.controller.safety.energy_max
-    assert all(o.E_p <= 1.02 * E_max for o in run.outputs)  # eq. (16)-(17), every cycle
-    P = max(tr.P_act for _, tr in _after(run, min(run.release_times)))
-    assert 5 * cfg.controller.safety.power_max > P  # bounded (paper: ~0.6 W peak vs 0.25 W limit)
-
-
-def test_the_rendered_spring_really_holds_no_more_than_E_max():
-    """E_p of eq. (16) is <= E_max by construction of (17); what the load feels is the true spring
-    torque: while the hand holds the load still, the rendered spring's energy 1/2 |tau q| (true
-    states of the plant) must stay at E_max too, up to the torque loop's tracking error."""
-    cfg = load_config()
-    run = run_scenario(cfg, "paper-pull-release-4rad")
-    E_max = cfg.controller.safety.energy_max
-    held = [0.5 * abs(tr.tau * tr.q) for tr in run.truths if abs(tr.q_dot) < 0.05 and abs(tr.q) > 0.5]
-    assert held, "the scenario holds the load out of equilibrium"
-    assert max(held) <= 1.05 * E_max
+    assert all(o.E_p <= E_max * (1 + 1e-9) for o in run.outputs)  # the law's invariant, eq. (17)
+    assert _held_energy(run) <= 1.05 * E_max  # what the load feels, up to torque tracking
+    _check_release_power(cfg, run)
+    off = run_scenario(load_config(overrides=["controller.safety.modulation=off"]))
+    first = min(run.release_times)
+    peak_on = max(tr.P_act for _, tr in _after(run, first))
+    assert peak_on < 0.5 * max(tr.P_act for _, tr in _after(off, first)), "a significant reduction"
 
 
 def test_modulation_off_reaches_paper_magnitudes():
@@ -59,10 +85,12 @@ def test_strictly_dissipative_never_releases_power(latency):
 
 @pytest.mark.parametrize("latency", LATENCIES)
 def test_energy_limit_holds_at_every_command_latency_checked(latency):
+    # the delay acts on what the load feels (torque tracking), not on the law's own E_p: the true
+    # held energy and the released power are checked, at each latency
     cfg = load_config()
     run = run_scenario(cfg, "paper-pull-release-4rad", latency=latency)
-    E_max = cfg.controller.safety.energy_max
-    assert all(o.E_p <= 1.02 * E_max for o in run.outputs)
+    assert _held_energy(run) <= 1.05 * cfg.controller.safety.energy_max
+    _check_release_power(cfg, run)
     assert not any(o.active for o in run.outputs), "the monitor sees a passive actuator"
 
 
@@ -71,6 +99,23 @@ def test_monitor_never_reports_active_behaviour_in_the_shipped_scenarios(name):
     for modulation in ("off", "on"):
         run = run_scenario(load_config(overrides=[f"controller.safety.modulation={modulation}"]), name)
         assert not any(o.active for o in run.outputs), (name, modulation)
+
+
+def test_the_same_monitor_reports_an_actuator_that_drives_the_load():
+    # the control of the test above: the monitor of the controller does say "active" when the
+    # actuator puts energy in (the amplifier applies -1 x the command: the loop pushes the load away)
+    cfg = load_config()
+    rig, h = cfg.rig, cfg.rig.period
+    scenario = resolve_held(load_scenario("free-release"), cfg)
+    world = World(scenario.config)
+    plant, scale, ctrl = Plant(rig, h), EncoderScale.from_rig(rig), SafetyController(cfg)
+    state = world.initial_state(rig)
+    active = []
+    for n in range(round(1.0 / h)):
+        out = ctrl.step(Sample(n * h, scale.motor_counts(state.theta), scale.load_counts(state.q)))
+        active.append(out.active)
+        state = plant.step(state, -out.current, world, n * h)
+    assert any(active)
 
 
 def test_release_without_modulation_converges_without_overshoot():
