@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 RUN_ARGS ?=
 
-.PHONY: run test lint bench clean
+.PHONY: run test lint bench mutation clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -27,6 +27,11 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python tools/bench.py
+
+# Mutation testing of the safety core (docs/testing.md): not in CI, ~15 min on 2 cores;
+# `make mutation MODULE=supervisor` for one module (names: tools/mutation.py --help).
+mutation: $(STAMP)
+	nice -n 10 $(BIN)/python tools/mutation.py $(if $(MODULE),--module $(MODULE))
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache
