@@ -55,3 +55,46 @@ def test_signals_the_packer_cannot_pack_are_refused_by_name() -> None:
         'VERSION ""\nBU_: A\nBO_ 1 M: 8 A\n SG_ Big : 7|16@0+ (1,0) [0|65535] "" A\n', "dbc")
     with pytest.raises(ProtocolError, match=r"M\.Big"):
         MessagePacker(db.get_message_by_name("M"))
+
+
+#: a DBC of its own with what the rig's DBC does not happen to use: an offset, an integer scale
+#: (cantools' LinearIntegerConversion), a signed scaled signal and a value table
+OTHER = cantools.database.load_string(
+    'VERSION ""\nBU_: A\nBO_ 1 M: 8 A\n'
+    ' SG_ Offset : 0|12@1+ (0.5,-100) [-100|1947.5] "" A\n'
+    ' SG_ Twice : 12|8@1+ (2,10) [10|520] "" A\n'
+    ' SG_ Signed : 20|12@1- (0.25,3) [-509|514.75] "" A\n'
+    ' SG_ Mode : 32|4@1+ (1,0) [0|15] "" A\n'
+    'VAL_ 1 Mode 0 "OFF" 1 "ON" 7 "FAULT" ;\n', "dbc")
+
+
+@settings(max_examples=200, deadline=None)
+@given(data=st.data())
+def test_offsets_integer_scales_and_value_tables_pack_as_cantools_does(data: st.DataObject) -> None:
+    message = OTHER.get_message_by_name("M")
+    packer = MessagePacker(message)
+    raw = data.draw(_raw_values(message))
+    scaled = message.decode(message.encode(raw, scaling=False, strict=False), decode_choices=False)
+    payload = message.encode(scaled, strict=False)
+    assert packer.encode(scaled) == payload
+    assert packer.decode(payload) == message.decode(payload, decode_choices=False)
+
+
+def test_value_tables_are_the_dbcs() -> None:
+    assert MessagePacker(OTHER.get_message_by_name("M")).choices == {"Mode": {0: "OFF", 1: "ON", 7: "FAULT"}}
+    for message in DB.messages:
+        want = {s.name: {int(k): str(v) for k, v in s.choices.items()} for s in message.signals if s.choices}
+        assert MessagePacker(message).choices == want
+
+
+def test_signed_and_unsigned_raw_ranges_are_exact() -> None:
+    # one raw step beyond either end raises (it would wrap to the other end of the signal)
+    message = OTHER.get_message_by_name("M")
+    packer = MessagePacker(message)
+    ok = {"Offset": -100.0, "Twice": 10, "Signed": 514.75, "Mode": 15}
+    assert packer.encode(ok) == message.encode(ok, strict=False)
+    assert packer.encode({**ok, "Signed": -509.0}) == message.encode({**ok, "Signed": -509.0}, strict=False)
+    for name, value in (("Signed", 515.0), ("Signed", -509.25), ("Offset", 1948.0), ("Offset", -100.5),
+                        ("Mode", 16), ("Twice", 522)):
+        with pytest.raises(OverflowError, match=name):
+            packer.encode({**ok, name: value})

@@ -434,3 +434,34 @@ def test_encoder_scale_count_edges_round_trip() -> None:
     scale = EncoderScale(2000, 2000, 3.75)
     assert all(scale.motor_counts(scale.theta(n)) == n for n in range(-5000, 5000))
     assert all(scale.load_counts(scale.q(n)) == n for n in range(-5000, 5000))
+
+
+def test_unwrap_half_the_modulo_is_one_convention() -> None:
+    # [-2^19, 2^19): a first sample and a step of exactly half the modulo land on the same side
+    for raw in (MODULO // 2 - 1, MODULO // 2, MODULO // 2 + 1):
+        first = CountUnwrapper(MODULO)
+        stepped = CountUnwrapper(MODULO)
+        stepped.update(0)
+        assert first.update(raw) == stepped.update(raw)
+    assert CountUnwrapper(MODULO).update(MODULO // 2) == -(MODULO // 2)
+    assert CountUnwrapper(MODULO).value == 0, "a fresh unwrapper reports count 0"
+
+
+def test_default_max_delta_is_the_protocols() -> None:
+    # PROTOCOL.md: max_delta = 3 (host and nodes)
+    for monitor in (CounterMonitor(), Endpoint(CODEC).monitor):
+        monitor.check(0x100, 0)
+        assert monitor.check(0x100, 3) is CounterVerdict.OK_SOME_LOST
+        assert monitor.check(0x100, 7) is CounterVerdict.WRONG_SEQUENCE
+
+
+def test_counter_monitor_reset_forgets_one_id_or_all() -> None:
+    monitor = CounterMonitor()
+    for fid in (0x100, 0x101):
+        monitor.check(fid, 5)
+    monitor.reset(0x100)
+    assert monitor.check(0x100, 5) is CounterVerdict.INITIAL  # forgotten: accepted again
+    assert monitor.check(0x101, 5) is CounterVerdict.REPEATED  # kept
+    monitor.reset()
+    assert monitor.check(0x101, 5) is CounterVerdict.INITIAL
+    monitor.reset(0x7FF)  # an ID never seen: nothing to forget
