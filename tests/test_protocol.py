@@ -15,6 +15,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sea_hil.config.loading import load_config
+from sea_hil.errors import ProtocolError
 from sea_hil.protocol.codec import Codec, Endpoint
 from sea_hil.protocol.e2e import CounterMonitor, crc8_sae_j1850, e2e_crc
 from sea_hil.protocol.examples import example_cycle
@@ -465,3 +466,38 @@ def test_counter_monitor_reset_forgets_one_id_or_all() -> None:
     monitor.reset()
     assert monitor.check(0x101, 5) is CounterVerdict.INITIAL
     monitor.reset(0x7FF)  # an ID never seen: nothing to forget
+
+
+# ------------------------------------------------------------------ a DBC the codec must refuse
+
+
+def _dbc_variant(tmp_path, old: str, new: str, count: int = 1):
+    text = DBC_PATH.read_text()
+    assert text.count(old) >= count, old
+    path = tmp_path / "variant.dbc"
+    path.write_text(text.replace(old, new))
+    return path
+
+
+def test_a_dbc_without_the_protocol_attributes_is_refused(tmp_path) -> None:
+    path = _dbc_variant(tmp_path, 'BA_ "AxisFieldBits" 4;\n', "")
+    with pytest.raises(ProtocolError, match="missing database attribute"):
+        Codec(dbc_path=path)
+
+
+def test_a_frame_id_in_the_axis_bits_is_refused(tmp_path) -> None:
+    path = _dbc_variant(tmp_path, " 800 ", " 801 ", count=4)
+    with pytest.raises(ProtocolError, match="Ack: DBC frame ID 0x321 uses axis bits"):
+        Codec(dbc_path=path)
+
+
+def test_a_frame_of_other_than_8_bytes_is_refused(tmp_path) -> None:
+    path = _dbc_variant(tmp_path, "BO_ 800 Ack: 8 AMPLIFIER", "BO_ 800 Ack: 4 AMPLIFIER")
+    with pytest.raises(ProtocolError, match="Ack: expected 8 data bytes, DBC says 4"):
+        Codec(dbc_path=path)
+
+
+@pytest.mark.parametrize("axis", [-1, 16])
+def test_an_axis_outside_the_axis_bits_is_refused(axis: int) -> None:
+    with pytest.raises(ProtocolError, match=r"axis .* out of range \[0, 15\]"):
+        Codec(axis=axis)
