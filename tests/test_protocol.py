@@ -501,3 +501,9 @@ def test_a_frame_of_other_than_8_bytes_is_refused(tmp_path) -> None:
 def test_an_axis_outside_the_axis_bits_is_refused(axis: int) -> None:
     with pytest.raises(ProtocolError, match=r"axis .* out of range \[0, 15\]"):
         Codec(axis=axis)
+
+
+def test_a_heartbeat_without_its_period_is_refused(tmp_path) -> None:
+    path = _dbc_variant(tmp_path, 'BA_ "GenMsgCycleTime" BO_ 1808 100;\n', "")
+    with pytest.raises(ProtocolError, match="HeartbeatEncoder has no GenMsgCycleTime"):
+        Codec(dbc_path=path)
