@@ -507,3 +507,31 @@ def test_a_heartbeat_without_its_period_is_refused(tmp_path) -> None:
     path = _dbc_variant(tmp_path, 'BA_ "GenMsgCycleTime" BO_ 1808 100;\n', "")
     with pytest.raises(ProtocolError, match="HeartbeatEncoder has no GenMsgCycleTime"):
         Codec(dbc_path=path)
+
+
+def test_a_dbc_missing_a_message_is_refused(tmp_path) -> None:
+    path = _dbc_variant(tmp_path, "BO_ 800 Ack:", "BO_ 800 Acknowledge:")
+    with pytest.raises(ProtocolError, match="message Ack missing"):
+        Codec(dbc_path=path)
+
+
+@pytest.mark.parametrize("axis", [1, 15])
+def test_heartbeats_of_an_axis_are_decoded_as_its_nodes(axis: int) -> None:
+    codec = AXIS_CODECS[axis]
+    for node in (Node.HOST, Node.ENCODER, Node.AMPLIFIER):
+        hb = Heartbeat(node, NodeState.OPERATIONAL, 1, 0, 2.5)
+        msg = codec.encode(hb, 3)
+        assert msg.arbitration_id == CODEC.frame_id(hb.dbc_name) + axis == codec.frame_id(hb.dbc_name)
+        got = codec.decode(msg)
+        assert isinstance(got, Received) and got.payload == hb
+
+
+def test_metadata_from_the_dbc() -> None:
+    import hashlib
+
+    assert CODEC.sync_echo(0x1234) == 0x34 and CODEC.sync_echo(256) == 0 and CODEC.sync_echo(257) == 1
+    assert CODEC.rejected_modulo == 256 and MODULO == 1 << 20  # PROTOCOL.md: uint8, 20-bit counts
+    assert CODEC.sha256 == hashlib.sha256(DBC_PATH.read_bytes()).hexdigest()
+    assert CODEC.cycle_time("HeartbeatHost") == 0.1 and CODEC.cycle_time("Ack") is None
+    assert all(CODEC.heartbeat_period(n) == 0.1 for n in (Node.HOST, Node.ENCODER, Node.AMPLIFIER))
+    assert CODEC.encode(Sync(5), 0).timestamp == 0.0
