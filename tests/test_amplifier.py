@@ -294,3 +294,132 @@ def test_a_one_shot_injected_fault_resets_at_once():
     assert a.faults == AmpFault.INTERNAL
     a.command(OFF, 1.0)
     assert ack(reset(a, 1.0, t=1.0)).result is AckResult.ACCEPTED
+
+
+# ------------------------------------------------------------------ edges the firmware must hold
+
+
+def events(r: Reaction) -> list[tuple[str, str]]:
+    return [(e.level, e.text) for e in frames(r, Event)]
+
+
+def test_power_on_setpoint_is_zero(amp):
+    assert amp.setpoint == 0.0
+
+
+def test_disable_events_only_when_it_was_enabled(amp):
+    assert events(amp.command(OFF, 0.0)) == []  # already disabled: nothing to report
+    assert amp.state is AmpState.DISABLED
+    a = enabled()
+    r = a.command(OFF, 0.001)
+    assert events(r) == [("info", "amplifier: disabled by host")] and a.state is AmpState.DISABLED
+    a = enabled()
+    assert events(a.shutdown()) == [("info", "amplifier: disabled (shutdown)")]
+    assert events(Amplifier(CFG, RANGES).shutdown()) == []
+
+
+def test_fault_events_and_reset_events():
+    a = enabled()
+    r = timed_out(a, 0.0)
+    assert [lvl for lvl, _ in events(r)] == ["error"] and "FAULT COMMAND_TIMEOUT" in events(r)[0][1]
+    r = reset(a, 1.0)
+    assert events(r)[0][0] == "warning" and "FaultReset refused" in events(r)[0][1]
+    a.command(OFF, 1.0)
+    r = reset(a, 1.001)
+    assert events(r) == [("info", "amplifier: fault COMMAND_TIMEOUT cleared"),
+                         ("info", "amplifier: faults reset, DISABLED")]
+
+
+def test_configure_events_say_the_result(amp):
+    good = Configure(command_timeout=0.05, current_limit=1.0, host_heartbeat_timeout=0.5)
+    assert [lvl for lvl, _ in events(amp.configure(good, 1))] == ["info"]
+    bad = Configure(command_timeout=5.0, current_limit=1.0, host_heartbeat_timeout=0.5)
+    (level, text), = events(amp.configure(bad, 2))
+    assert level == "warning" and text.endswith("OUT_OF_RANGE")
+
+
+def test_rejected_requests_are_reported_and_acked_with_counter_0_when_unreadable(amp):
+    r = amp.reject(Rejected(0x300, RejectReason.BAD_CRC, "crc", 0.0, Configure.DBC_NAME))
+    assert ack(r) == Ack(AckedMessage.CONFIGURE, AckResult.BAD_E2E, 0)
+    assert events(r)[0][0] == "warning" and "Configure rejected" in events(r)[0][1]
+
+
+def test_configure_ranges_are_closed_intervals(amp):
+    # the DBC ranges' ends are valid values, and so is the hardware's current limit
+    lo = Configure(command_timeout=RANGES.command_timeout.minimum, current_limit=CFG.current_limit,
+                   host_heartbeat_timeout=RANGES.host_heartbeat_timeout.maximum)
+    assert ack(amp.configure(lo, 1)).result is AckResult.ACCEPTED
+    assert amp.current_limit == CFG.current_limit
+    hi = Configure(command_timeout=RANGES.command_timeout.maximum, current_limit=0.5,
+                   host_heartbeat_timeout=RANGES.host_heartbeat_timeout.minimum)
+    assert ack(amp.configure(hi, 2)).result is AckResult.ACCEPTED
+    assert amp.current_limit == 0.5  # a small limit below 1 A is a valid limit
+    assert 0.001 in Range(0.001, 1.0) and 1.0 in Range(0.001, 1.0) and 5.0 in Range(None, None)
+    assert 0.0009 not in Range(0.001, 1.0) and 1.0001 not in Range(0.001, 1.0)
+
+
+def test_overvelocity_at_exactly_the_limit_is_no_fault_and_either_direction_beyond_is():
+    a = enabled()
+    assert not a.check(0.001, theta_dot=CFG.max_velocity, current=0.0).outputs
+    assert not a.check(0.002, theta_dot=-CFG.max_velocity, current=0.0).outputs
+    a.check(0.003, theta_dot=1.01 * CFG.max_velocity, current=0.0)
+    assert a.faults == AmpFault.OVERVELOCITY
+
+
+def test_overvelocity_reset_is_refused_while_too_fast_in_the_negative_direction():
+    a = enabled()
+    fast = 1.1 * CFG.max_velocity
+    a.check(0.001, theta_dot=fast, current=0.0)
+    a.command(OFF, 0.002)
+    assert ack(reset(a, 0.003, theta_dot=-fast)).result is AckResult.CAUSE_ACTIVE
+    assert a.state is AmpState.FAULT
+    assert ack(reset(a, 0.004, theta_dot=-0.5 * CFG.max_velocity)).result is AckResult.ACCEPTED
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_overcurrent_is_judged_on_the_measured_magnitude(sign):
+    # beyond the configured limit by more than the MeasuredCurrent resolution (1 mA), either way
+    a = enabled()
+    assert not a.check(0.001, theta_dot=0.0, current=sign * (a.current_limit + 0.5e-3)).outputs
+    r = a.check(0.002, theta_dot=0.0, current=sign * (a.current_limit + 1.5e-3))  # 1.5 LSB: beyond
+    assert a.faults == AmpFault.OVERCURRENT and r.current_off
+    a.command(OFF, 0.003)  # the power stage is off: the measured current is gone
+    assert ack(reset(a, 0.004)).result is AckResult.ACCEPTED
+
+
+def test_overcurrent_uses_the_configured_limit():
+    a = Amplifier(CFG, RANGES)
+    a.configure(Configure(command_timeout=0.05, current_limit=0.5, host_heartbeat_timeout=0.5), 1)
+    a.command(ON, 0.0)
+    a.check(0.001, theta_dot=0.0, current=0.6)
+    assert a.faults == AmpFault.OVERCURRENT
+
+
+def test_no_overcurrent_below_1_a_once_another_fault_switched_the_current_off():
+    # the current is 0 at once when a fault above switched the power stage off, whatever the limit
+    a = Amplifier(CFG, RANGES)
+    a.configure(Configure(command_timeout=0.05, current_limit=0.5, host_heartbeat_timeout=0.5), 1)
+    a.command(ON, 0.0)
+    a.check(0.001, theta_dot=2.0 * CFG.max_velocity, current=0.4)
+    assert a.faults == AmpFault.OVERVELOCITY
+
+
+def test_a_fault_latched_in_any_state_sends_one_emergency_per_edge(amp):
+    amp.host_heartbeat(0.0)
+    first = amp.check(1.0, theta_dot=0.0, current=0.0)
+    assert len(frames(first, Emergency)) == 1
+    assert not amp.check(2.0, theta_dot=0.0, current=0.0).outputs  # still lost: no new edge
+
+
+def test_a_cleared_injection_does_not_hold_a_later_fault_of_the_same_kind():
+    # an injected OVERCURRENT in [1.0, 1.5) s, reset after it; a real one later (measured) resets
+    # as soon as its cause is gone, even at a plant time inside the old window (a new scenario)
+    a = enabled()
+    a.inject(_injected(AmplifierFaultCause.OVERCURRENT, at=1.0, duration=0.5))
+    a.command(OFF, 1.6)
+    assert ack(reset(a, 1.6, t=1.6)).result is AckResult.ACCEPTED
+    a.command(ON, 1.7)
+    a.check(1.71, theta_dot=0.0, current=2 * a.current_limit)
+    assert a.faults == AmpFault.OVERCURRENT
+    a.command(OFF, 1.72)
+    assert ack(reset(a, 1.72, t=1.2)).result is AckResult.ACCEPTED
