@@ -1,5 +1,6 @@
 """Storage (5), port powers and the eq. (2) classifier: conservative, dissipative, active."""
 
+import dataclasses
 import math
 
 import pytest
@@ -75,8 +76,8 @@ def test_work_integrals_are_the_position_increments_times_the_torques():
 def test_a_bridged_gap_is_accounted_with_the_mean_applied_torque():
     mon = EnergyMonitor(CFG.rig, MON)
     mon.update(0.0, 0.0, 0.0, 0.0, True)
-    mon.update(0.0, 0.0, 0.0, 0.2, False)  # missing: not accounted yet
-    assert mon.E_con == 0.0
+    mon.update(7.0, -3.0, 2.0, 0.2, False)  # missing: its positions are not used, nothing accounted yet
+    assert (mon.E_con, mon.E_act) == (0.0, 0.0)
     mon.update(0.03, 0.0, 0.0, 0.6, True)  # closes the gap: mean of 0.2 and 0.6 over 0.03 rad
     assert mon.E_con == pytest.approx(0.4 * 0.03)
     mon.update(0.04, 0.0, 0.0, 1.0, True)  # the sum starts again after a valid sample
@@ -151,19 +152,23 @@ def test_measured_intervals_set_the_speed_of_the_storage():
 
 
 def test_round_trip_changes_widen_the_tolerance_only_by_what_they_can_explain():
-    # the same late-sample error: blamed on timing when the round trip changed by that much
-    # (tests/test_monitor_timing.py runs the closed loop); here the allowance itself
-    mon = EnergyMonitor(CFG.rig, MON)
+    # each period's storage may be off by B v^2 |r[n] - r[n-1]| / h (the sampling moments moved by
+    # the change of the measured round trip); the balance uses the storage of the window's two ends
     v = 20.0
-    for i in range(N_WINDOW):
-        rt = 2.5e-3 if i % 2 else 0.25e-3
-        mon.update(v * i * h, v * i * h, 0.0, 0.0, True, round_trip=rt)
+    rts = [(0.25 + 0.3 * (i % 7)) * 1e-3 for i in range(3 * N_WINDOW)]
+    for n_samples in (N_WINDOW - 3, N_WINDOW + 1, 2 * N_WINDOW + 7):  # filling, full, wrapped
+        mon = EnergyMonitor(CFG.rig, MON)
+        for i in range(n_samples):
+            mon.update(v * i * h, v * i * h, 0.0, 0.0, True, round_trip=rts[i])
+        count = min(n_samples - 1, N_WINDOW + 1)
+        newest, oldest = n_samples - 1, n_samples - count
+        moved = abs(rts[newest] - rts[newest - 1]) + abs(rts[oldest] - rts[oldest - 1])
+        assert mon._storage_error() == pytest.approx(B * v * v * moved / h, rel=1e-9)
     still = EnergyMonitor(CFG.rig, MON)
     for i in range(N_WINDOW):
         still.update(v * i * h, v * i * h, 0.0, 0.0, True, round_trip=1e-3)
-    # both ends' storage error B v^2 |d rt| / h is in the tolerance of the jittered run only
-    assert mon._storage_error() == pytest.approx(2 * B * v * v * 2.25e-3 / h, rel=1e-6)
     assert still._storage_error() == 0.0
+    assert EnergyMonitor(CFG.rig, MON)._storage_error() == 0.0
 
 
 def test_torque_steps_widen_the_tolerance_by_the_timing_uncertainty():
@@ -216,3 +221,88 @@ def test_an_excursion_delivers_what_p_act_integrates_to_against_what_was_availab
     assert (lim.delivered, lim.available) == (pytest.approx(0.1 * h), 0.7)
     lim.reset()
     assert (lim.delivered, lim.available, lim.power_excess) == (0.0, 0.0, 0.0)
+
+
+def test_a_deflected_spring_at_rest_is_passive():
+    mon = EnergyMonitor(CFG.rig, MON)
+    assert {mon.update(0.5, 0.0, k * 0.5, k * 0.5, True) for _ in range(N_WINDOW)} == {PASSIVE}
+    assert mon.balance() == pytest.approx(0.0, abs=1e-15)
+
+
+def test_balance_is_the_storage_change_minus_the_supplied_work():
+    # theta = a n with the load fixed and a constant motor torque u: midpoint storages
+    # V_m = B (a/h)^2 / 2 + k ((m - 1/2) a)^2 / 2, supplied u a per period, shifted half a period at
+    # both ends: b = V_new - V_old - (count - 1) u a
+    a, u = 0.01, 0.02
+    for n_samples in (2, 3, 4, N_WINDOW, 3 * N_WINDOW + 5):
+        mon = EnergyMonitor(CFG.rig, MON)
+        for n in range(n_samples):
+            mon.update(a * n, 0.0, k * a * n, u, True)
+        count = min(n_samples - 1, N_WINDOW + 1)
+        if count < 2:
+            assert mon.balance() == 0.0, "no balance on fewer than two periods"
+            continue
+        new, old = n_samples - 1, n_samples - count
+
+        def V(m):
+            return 0.5 * k * ((m - 0.5) * a) ** 2  # + the same kinetic term at both ends
+
+        assert mon.balance() == pytest.approx(V(new) - V(old) - (count - 1) * u * a, rel=1e-9, abs=1e-15)
+
+
+def test_the_window_forgets_what_was_released_absorbed_and_exchanged():
+    # a load moving at constant speed against a constant deflection -d, the motor holding the
+    # flywheel's balance (u = tau): 0.5 s releasing (q_dot < 0), then 1.5 s absorbing (q_dot > 0),
+    # then 1.5 s at rest; each verdict needs the earlier phase out of the window
+    v, d = 0.5, 0.2
+    u = -k * d
+    mon = EnergyMonitor(CFG.rig, MON)
+    q = 0.0
+    verdicts = []
+    for n in range(round(3.5 / h)):
+        t = n * h
+        speed = -v if t < 0.5 else v if t < 2.0 else 0.0
+        if n:
+            q += speed * h
+        verdicts.append(mon.update(q - d, q, -k * d, u, True))
+        if round(t / h) == round(1.99 / h):
+            assert verdicts[-1] == STRICTLY_DISSIPATIVE, "the release has left the window"
+    assert verdicts[-1] == PASSIVE, "the absorbed and exchanged energy have left the window"
+    assert ACTIVE not in verdicts
+
+
+@pytest.mark.parametrize("window", [0.001, 0.002])
+def test_windows_shorter_than_two_periods_still_work(window):
+    # a window below one period is one slot, not none
+    mon = EnergyMonitor(CFG.rig, dataclasses.replace(MON, window=window))
+    for n in range(10):
+        mon.update(0.01 * n, 0.0, k * 0.01 * n, 0.0, True)
+    lim = LimitMonitor(h, window, P_MAX)
+    lim.update(1.0, 0.0)
+    assert lim.power_excess == pytest.approx((1.0 - P_MAX) * h)
+    lim.update(0.0, 0.0)
+    assert lim.power_excess == 0.0
+
+
+def test_dt_of_zero_means_unknown():
+    a = EnergyMonitor(CFG.rig, MON)
+    b = EnergyMonitor(CFG.rig, MON)
+    for n in range(20):
+        a.update(0.01 * n, 0.0, k * 0.01 * n, 0.1, True, dt=0.0)
+        b.update(0.01 * n, 0.0, k * 0.01 * n, 0.1, True)
+    assert a.balance() == b.balance() != 0.0
+
+
+def test_power_excess_starts_afresh_after_a_reset_and_never_goes_negative():
+    lim = LimitMonitor(h, 0.015, P_MAX)  # 3 cycles
+    for p in (2.0, 2.0, 2.0):
+        lim.update(p, 0.0)
+    lim.reset()
+    lim.update(1.0, 0.0)
+    for _ in range(3):
+        lim.update(0.0, 0.0)
+    assert lim.power_excess == 0.0  # what was before the reset is not subtracted again
+    for p in (0.45, 0.45, 0.3, 1.1, 2.3, 0.0, 0.0, 0.0):  # sums that round below zero
+        lim.update(p, 0.0)
+        assert lim.power_excess >= 0.0
+    assert lim.power_excess == 0.0

@@ -35,7 +35,7 @@ def test_normal_lifecycle_and_reasons(config):
     assert d.state is State.RUNNING and not d.changed
     d = sup.trip(1.0, Reason.END_OF_RUN, "end of run")
     # the end of a run is not a stop: torque off, and no stop category to report
-    assert d.state is State.SAFE and not d.torque_enabled and d.stop_category is None
+    assert d.state is State.SAFE and not d.torque_enabled and d.stop_category is None and d.changed
     assert [s for _, s, _, _ in sup.transitions] == [State.BRINGUP, State.RUNNING, State.SAFE]
     assert all(text for *_, text in sup.transitions)
 
@@ -392,7 +392,7 @@ def test_a_restart_forgets_the_samples_before_the_stop(config):
     sup.reset(t + 0.5, cause_gone=True)
     sup.bringup_complete(t + 0.6)
     t += 1.0
-    v = 10.0  # rad/s, coasting: no torque, constant speed
+    v = 30.0  # rad/s, coasting: no torque, constant speed
     for n in range(40):
         theta = 2.0 + v * n * h
         d = sup.step(Observation(t=t + n * h, q=theta, theta=theta))
@@ -408,7 +408,7 @@ def test_a_missed_sample_restarts_the_momentum_window(config):
         assert sup.step(Observation(t=n * h)).state is State.RUNNING  # at rest
     t = 20 * h
     assert sup.step(Observation(t=t, feedback_ok=False)).state is State.RUNNING
-    v = 10.0
+    v = 30.0
     for n in range(1, 40):
         theta = v * n * h
         d = sup.step(Observation(t=t + n * h, q=theta, theta=theta))
