@@ -24,8 +24,11 @@ def test_ramp_velocity_converges_without_error():
     est = StateEstimator(CFG.rig, CFG.controller.estimator, False)
     v = 2.0
     for n in range(200):
-        est.update(0.0, v * n * h)
+        est.update(1.0 - 0.5 * v * n * h, v * n * h)  # the flywheel from 1 rad backwards at v / 2
     assert est.q_dot == pytest.approx(v, rel=1e-9)
+    assert est.theta_dot == pytest.approx(-0.5 * v, rel=1e-9)
+    k = CFG.rig.plant.spring_stiffness
+    assert est.tau_dot == pytest.approx(k * (-0.5 * v - v), rel=1e-9)
 
 
 def test_velocity_lags_a_constant_acceleration_by_the_stated_delay():
@@ -143,6 +146,7 @@ def test_observer_estimates_the_load_acceleration_free_and_held():
         q = 0.5 * acc * t * t
         est.update(q + M * acc / CFG.rig.plant.spring_stiffness, q)
     assert est.q_ddot_observed == pytest.approx(acc, rel=0.02)
+    assert est.load_acceleration(LoadAcceleration.OBSERVER) == est.q_ddot_observed
 
 
 def test_higher_derivatives_follow_a_cubic():

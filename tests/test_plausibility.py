@@ -191,3 +191,11 @@ def test_quantisation_term_grows_with_the_control_rate():
     for s in range(5 * WINDOW + 2):
         fast.update(s * H / 5, 0.0, 0.0, 0.0)
     assert fast.bound == pytest.approx(5 * m.bound)
+
+
+def test_without_a_timing_uncertainty_the_sampling_moments_are_exact():
+    # the default: no timing terms in the bound (torque steps and speeds do not widen it)
+    m = MomentumCheck(B, H, SUP.model_check_window, 0.001, 0.0, 0.0, 0.0, 0.0)
+    for s in range(WINDOW + 2):
+        m.update(s * H, 0.5 * s * H, 0.0, 0.1 if s % 2 else -0.1)
+    assert m.bound == pytest.approx(0.001)

@@ -473,3 +473,13 @@ def test_encoder_steps_are_judged_both_ways_and_at_most_the_physical_limit(confi
     d = sup.step(Observation(t=4 * dt, **jumped))
     assert (d.state, d.reason) == (State.SAFE, Reason.IMPLAUSIBLE_ENCODER_STEP)
     assert ("load encoder" if which == "q" else "motor encoder") in d.text
+
+
+def test_the_stop_names_the_encoder_that_jumped(config):
+    # the load encoder moved exactly its limit (possible), the motor encoder beyond: the motor's
+    sup = running(config)
+    dt = config.rig.period
+    limit = config.supervisor.max_velocity * dt
+    sup.step(Observation(t=dt))
+    d = sup.step(Observation(t=2 * dt, q=limit, theta=1.5 * limit))
+    assert d.reason is Reason.IMPLAUSIBLE_ENCODER_STEP and "motor encoder" in d.text

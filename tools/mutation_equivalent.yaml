@@ -1,0 +1,94 @@
+# Equivalent mutants of tools/mutation.py: changes that cannot alter behaviour, each with the reason.
+# Reviewed; keyed by mutant id (module:function|operator|before -> after [#n]), not by line.
+# An entry whose mutant no longer exists is listed as stale in the run's report.
+
+# ------------------------------------------------------------------ supervisor
+- id: "supervisor:<module>|constant|Reason.USER_STOP: 0 -> Reason.USER_STOP: 1"
+  reason: >-
+    STOP_CATEGORY[USER_STOP] is never read: trip() takes an operator stop's category from
+    supervisor.user_stop_category (tested for 0 and 1); the entry only documents the shipped value.
+- id: "supervisor:Supervisor._reset_counters|delete|self._last_theta: float | None = None -> pass"
+  reason: >-
+    _last_q and _last_theta are set together in one statement and tested together
+    (`_last_q is not None and ...`); with _last_q None the check is skipped whatever _last_theta is.
+- id: "supervisor:Supervisor._reset_counters|constant|self._gap = 1 -> self._gap = 0"
+  reason: >-
+    _gap is read only when a previous sample exists (_last_q not None), and the first valid sample
+    after a reset sets it to 1 before any comparison; its initial value is never used.
+- id: "supervisor:Supervisor._reset_counters|delete|self._stop_started: float | None = None -> pass"
+  reason: >-
+    _stop_started is read only in STOPPING, and every entry into STOPPING sets it first.
+- id: "supervisor:Supervisor.bringup_complete|delete|self._reset_counters() -> pass"
+  reason: >-
+    The counters change only while RUNNING or STOPPING; the way back to BRINGUP is reset(), which
+    resets them (and __init__ does before the first bring-up), so they are fresh here already.
+- id: "supervisor:Supervisor.reset|delete|self._reset_counters() -> pass"
+  reason: >-
+    reset() leads to BRINGUP, where step() judges nothing; bringup_complete() resets the counters
+    before RUNNING, so nothing can see the difference.
+- id: "supervisor:Supervisor.trip|delete|self.stop_category = None -> pass"
+  reason: >-
+    END_OF_RUN is requested only while RUNNING (host/driver.py), where stop_category is None
+    already (set only by a stop, cleared by reset()). From STOPPING the supervisor would replace the
+    stop's reason by END_OF_RUN: not reachable from the driver (noted in the issue 16 report).
+- id: "supervisor:Supervisor.step|boundary|t - self._stop_started >= self.stop_duration - 1e-09 -> t - self._stop_started > self.stop_duration - 1e-09"
+  reason: >-
+    With the 1 ns allowance for the round-off of sample times, >= and > differ only when the stop
+    has lasted exactly category1_duration - 1 ns; the stop then ends one cycle later at most by a
+    1 ns difference no sample time makes (tested: it ends at exactly the duration).
+- id: "supervisor:Supervisor.step|constant|self.stop_duration - 1e-09 -> self.stop_duration - 2e-09"
+  reason: >-
+    A 1 ns or 2 ns allowance for the round-off of sample times (n x h is off by ~1e-15 s); the stop
+    ends at the same sample either way.
+- id: "supervisor:Supervisor.step|delete|return self._decision(False) -> pass"
+  reason: >-
+    In STOPPING, falling through reaches `if self.state is not State.RUNNING: return
+    self._decision(False)`: the same answer.
+- id: "supervisor:Supervisor._category0|bool|self._last_q is not None and self._last_theta is not None -> self._last_q is not None or self._last_theta is not None"
+  reason: >-
+    _last_q and _last_theta are always both None or both set (one assignment, one reset), so and/or
+    agree.
+- id: "supervisor:Supervisor._category0|delete|return None -> pass #2"
+  reason: The last statement of the method; without it the method returns None all the same.
+- id: "supervisor:Supervisor._category1|delete|return None -> pass"
+  reason: The last statement of the method; without it the method returns None all the same.
+
+# ------------------------------------------------------------------ impedance
+- id: "impedance:nominal_damping|boundary|K > 0.0 -> K >= 0.0"
+  reason: At K = 0 the formula gives 2 M zeta sqrt(0 / M) = 0.0, the value of the other branch.
+- id: "impedance:limited_damping|boundary|D_bar < D -> D_bar <= D"
+  reason: The clamp max(D, D_bar) at D == D_bar returns the same value either way.
+- id: "impedance:field_potential|boundary|x <= 0.0 -> x < 0.0"
+  reason: At x = 0 the next branch returns K_nominal 0^2 / 2 = 0.0 as well.
+- id: "impedance:field_potential|boundary|cap >= K_nominal * q_s -> cap > K_nominal * q_s"
+  reason: >-
+    At cap == K_nominal q_s the capped branch has x1 = cap / K = q_s and x2 = 2 E_max / cap = q_s:
+    the same corners as the uncapped one (continuous in cap).
+- id: "impedance:field_potential|boundary|x <= x1 -> x < x1"
+  reason: The potential is continuous at the corner x1; both pieces give K x1^2 / 2 there.
+- id: "impedance:field_potential|boundary|x <= x2 -> x < x2"
+  reason: The potential is continuous at the corner x2 (ln(x2 / x2) = 0); both pieces agree there.
+
+# ------------------------------------------------------------------ estimator
+- id: "estimator:StateEstimator.update|delete|self.momentum_integral = self._M * self.q_dot -> pass"
+  reason: >-
+    At the first valid sample q_dot is 0 and momentum_integral is 0 (reset(); bridging does
+    nothing before the first sample; set_memory() clears _first), so M q_dot = 0 = the value kept.
+
+# ------------------------------------------------------------------ plausibility
+- id: "plausibility:MomentumCheck.__init__|constant|[0.0] -> [1.0]"
+  reason: Ring slots are read only once written (the check waits for a full window).
+- id: "plausibility:MomentumCheck.__init__|constant|[0.0] -> [1.0] #2"
+  reason: Ring slots are read only once written (the check waits for a full window).
+- id: "plausibility:MomentumCheck.__init__|constant|[0.0] -> [1.0] #3"
+  reason: Ring slots are read only once written (the check waits for a full window).
+- id: "plausibility:MomentumCheck.__init__|constant|[0.0] -> [1.0] #4"
+  reason: Ring slots are read only once written (the check waits for a full window).
+- id: "plausibility:MomentumCheck.reset|constant|self._last_t = 0.0 -> self._last_t = 1.0"
+  reason: _last_t is read only with a previous sample (_last_theta not None), which sets it.
+- id: "plausibility:MomentumCheck.reset|constant|self._head = 0 -> self._head = 1"
+  reason: >-
+    The ring is circular and read only when full, relative to _head (oldest = _head, newest =
+    _head - 1): where it starts does not matter.
+- id: "plausibility:MomentumCheck.update|boundary|abs(self._v[idx]) > v_max -> abs(self._v[idx]) >= v_max"
+  reason: A running maximum; replacing it by an equal value changes nothing.
