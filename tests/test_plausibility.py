@@ -199,3 +199,10 @@ def test_without_a_timing_uncertainty_the_sampling_moments_are_exact():
     for s in range(WINDOW + 2):
         m.update(s * H, 0.5 * s * H, 0.0, 0.1 if s % 2 else -0.1)
     assert m.bound == pytest.approx(0.001)
+
+
+def test_a_balance_that_closes_exactly_is_no_mismatch_even_without_allowance():
+    # "violated" means the residual exceeds its bound; at rest with nothing allowed both are 0
+    m = MomentumCheck(B, H, SUP.model_check_window, 0.0, 0.0, 0.0, 0.0, 0.0)
+    assert not any(m.update(s * H, 0.25, 0.0, 0.0) for s in range(WINDOW + 5))
+    assert (m.residual, m.bound) == (0.0, 0.0)
