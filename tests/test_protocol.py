@@ -535,3 +535,12 @@ def test_metadata_from_the_dbc() -> None:
     assert CODEC.cycle_time("HeartbeatHost") == 0.1 and CODEC.cycle_time("Ack") is None
     assert all(CODEC.heartbeat_period(n) == 0.1 for n in (Node.HOST, Node.ENCODER, Node.AMPLIFIER))
     assert CODEC.encode(Sync(5), 0).timestamp == 0.0
+
+
+def test_alive_counters_start_at_0_per_message_and_wrap_at_16() -> None:
+    # PROTOCOL.md's worked example: the first Sync carries counter 0
+    from sea_hil.protocol.e2e import CounterSource
+
+    source = CounterSource()
+    assert [source.next("Sync") for _ in range(17)] == [*range(16), 0]
+    assert source.next("AmpCommand") == 0, "one sequence per message"

@@ -92,3 +92,40 @@
     _head - 1): where it starts does not matter.
 - id: "plausibility:MomentumCheck.update|boundary|abs(self._v[idx]) > v_max -> abs(self._v[idx]) >= v_max"
   reason: A running maximum; replacing it by an equal value changes nothing.
+
+# ------------------------------------------------------------------ protocol
+- id: "packing:_to_raw|not|not inner.is_float -> inner.is_float"
+  reason: >-
+    A fast path: without it the identity conversion takes cantools' own numeric_scaled_to_raw,
+    which for integer signals is the same round(value) (tests/test_packing.py compares with cantools).
+- id: "packing:_to_raw|delete|return round -> pass"
+  reason: >-
+    A fast path: the fall-through returns cantools' numeric_scaled_to_raw, round(value) for an
+    integer identity conversion.
+- id: "packing:_to_raw|bool|kind == 'LinearConversion' and (not inner.is_float) -> kind == 'LinearConversion' or not inner.is_float"
+  reason: >-
+    Float signals are refused before _to_raw is called, so `not is_float` is always true here; the
+    only other kind reaching this line, LinearIntegerConversion, computes the same
+    round((value - offset) / scale).
+- id: "packing:_to_raw|negate|kind == 'LinearConversion' -> kind != 'LinearConversion'"
+  reason: >-
+    Linear signals then take cantools' numeric_scaled_to_raw (the same formula), integer-linear
+    ones the lambda (the same round((value - offset) / scale)): equal raw values.
+- id: "packing:_to_raw|not|not inner.is_float -> inner.is_float #2"
+  reason: >-
+    Float signals never reach _to_raw (refused first), so the condition is false and the linear
+    signal takes cantools' own numeric_scaled_to_raw: the same formula.
+- id: "packing:_to_raw|delete|return lambda value: round((value - offset) / scale) -> pass"
+  reason: A fast path of cantools' numeric_scaled_to_raw for linear integer signals, which follows.
+- id: "units:_floor_counts|boundary|abs(x - n) < 1e-09 -> abs(x - n) <= 1e-09"
+  reason: >-
+    The allowance for float rounding of counts -> rad -> counts (~1e-12 counts); no position is
+    exactly 1e-9 counts (3e-12 rad) from an edge but by that rounding.
+- id: "units:_floor_counts|constant|abs(x - n) < 1e-09 -> abs(x - n) < 2e-09"
+  reason: >-
+    The same allowance, 1e-9 or 2e-9 counts (3e-12 or 6e-12 rad): rounding of theta(n) is ~1e-12
+    counts, and no encoder resolves a thousandth of a nanoradian.
+- id: "units:CountUnwrapper.update|arith|self.modulo // 2 -> self.modulo / 2"
+  reason: The modulo is a power of two (2^20): modulo // 2 == modulo / 2, compared with integers.
+- id: "units:CountUnwrapper.update|arith|self.modulo // 2 -> self.modulo / 2 #2"
+  reason: The modulo is a power of two (2^20): modulo // 2 == modulo / 2, compared with integers.
