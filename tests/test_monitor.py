@@ -252,23 +252,24 @@ def test_balance_is_the_storage_change_minus_the_supplied_work():
 
 def test_the_window_forgets_what_was_released_absorbed_and_exchanged():
     # a load moving at constant speed against a constant deflection -d, the motor holding the
-    # flywheel's balance (u = tau): 0.5 s releasing (q_dot < 0), then 1.5 s absorbing (q_dot > 0),
-    # then 1.5 s at rest; each verdict needs the earlier phase out of the window
+    # flywheel's balance (u = tau): releasing (q_dot < 0) for 0.5 s, absorbing (q_dot > 0) for
+    # 1.5 s, releasing again for 0.4 s, then at rest; each verdict needs the window's contents
     v, d = 0.5, 0.2
     u = -k * d
     mon = EnergyMonitor(CFG.rig, MON)
     q = 0.0
-    verdicts = []
-    for n in range(round(3.5 / h)):
+    verdicts = {}
+    for n in range(round(4.0 / h)):
         t = n * h
-        speed = -v if t < 0.5 else v if t < 2.0 else 0.0
+        speed = -v if t < 0.5 else v if t < 2.0 else -v if t < 2.4 else 0.0
         if n:
             q += speed * h
-        verdicts.append(mon.update(q - d, q, -k * d, u, True))
-        if round(t / h) == round(1.99 / h):
-            assert verdicts[-1] == STRICTLY_DISSIPATIVE, "the release has left the window"
-    assert verdicts[-1] == PASSIVE, "the absorbed and exchanged energy have left the window"
-    assert ACTIVE not in verdicts
+        verdicts[n] = mon.update(q - d, q, -k * d, u, True)
+    assert verdicts[round(0.9 / h)] != STRICTLY_DISSIPATIVE, "released and absorbed in the window"
+    assert verdicts[round(1.99 / h)] == STRICTLY_DISSIPATIVE, "the release has left the window"
+    assert verdicts[round(2.3 / h)] != STRICTLY_DISSIPATIVE, "released again"
+    assert verdicts[max(verdicts)] == PASSIVE, "the absorbed and exchanged energy have left the window"
+    assert ACTIVE not in verdicts.values()
 
 
 @pytest.mark.parametrize("window", [0.001, 0.002])
@@ -277,6 +278,8 @@ def test_windows_shorter_than_two_periods_still_work(window):
     mon = EnergyMonitor(CFG.rig, dataclasses.replace(MON, window=window))
     for n in range(10):
         mon.update(0.01 * n, 0.0, k * 0.01 * n, 0.0, True)
+    # one period per window: the balance spans the last two midpoints (energy from nowhere)
+    assert mon.balance() == pytest.approx(0.5 * k * ((8.5 * 0.01) ** 2 - (7.5 * 0.01) ** 2))
     lim = LimitMonitor(h, window, P_MAX)
     lim.update(1.0, 0.0)
     assert lim.power_excess == pytest.approx((1.0 - P_MAX) * h)
@@ -306,3 +309,23 @@ def test_power_excess_starts_afresh_after_a_reset_and_never_goes_negative():
         lim.update(p, 0.0)
         assert lim.power_excess >= 0.0
     assert lim.power_excess == 0.0
+
+
+def test_release_and_absorption_are_judged_separately():
+    # strictly dissipative = nothing released beyond the tolerance while more than it is absorbed;
+    # the absorbed energy is not netted against a (tolerated) release in the same window
+    d, v = 0.5, 0.1
+    kd = k * d
+    released, absorbed = 0.0045, 0.009  # J, both within one window
+    tol = MON.tolerance + MON.relative_tolerance * (released + absorbed)
+    assert released <= tol < absorbed and absorbed - released <= tol
+    t_rel, t_abs = released / (kd * v), absorbed / (kd * v)
+    assert t_rel + t_abs < MON.window
+    mon = EnergyMonitor(CFG.rig, MON)
+    q, out = 0.0, None
+    for n in range(round((t_rel + t_abs) / h) + 1):
+        t = n * h
+        if n:
+            q += (-v if t <= t_rel + 1e-12 else v) * h
+        out = mon.update(q - d, q, -kd, -kd, True)
+    assert out == STRICTLY_DISSIPATIVE

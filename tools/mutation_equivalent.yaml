@@ -49,25 +49,25 @@
     _last_q and _last_theta are always both None or both set (one assignment, one reset), so and/or
     agree.
 - id: "supervisor:Supervisor._category0|delete|return None -> pass #2"
-  reason: The last statement of the method; without it the method returns None all the same.
+  reason: "The last statement of the method; without it the method returns None all the same."
 - id: "supervisor:Supervisor._category1|delete|return None -> pass"
-  reason: The last statement of the method; without it the method returns None all the same.
+  reason: "The last statement of the method; without it the method returns None all the same."
 
 # ------------------------------------------------------------------ impedance
 - id: "impedance:nominal_damping|boundary|K > 0.0 -> K >= 0.0"
-  reason: At K = 0 the formula gives 2 M zeta sqrt(0 / M) = 0.0, the value of the other branch.
+  reason: "At K = 0 the formula gives 2 M zeta sqrt(0 / M) = 0.0, the value of the other branch."
 - id: "impedance:limited_damping|boundary|D_bar < D -> D_bar <= D"
-  reason: The clamp max(D, D_bar) at D == D_bar returns the same value either way.
+  reason: "The clamp max(D, D_bar) at D == D_bar returns the same value either way."
 - id: "impedance:field_potential|boundary|x <= 0.0 -> x < 0.0"
-  reason: At x = 0 the next branch returns K_nominal 0^2 / 2 = 0.0 as well.
+  reason: "At x = 0 the next branch returns K_nominal 0^2 / 2 = 0.0 as well."
 - id: "impedance:field_potential|boundary|cap >= K_nominal * q_s -> cap > K_nominal * q_s"
   reason: >-
     At cap == K_nominal q_s the capped branch has x1 = cap / K = q_s and x2 = 2 E_max / cap = q_s:
     the same corners as the uncapped one (continuous in cap).
 - id: "impedance:field_potential|boundary|x <= x1 -> x < x1"
-  reason: The potential is continuous at the corner x1; both pieces give K x1^2 / 2 there.
+  reason: "The potential is continuous at the corner x1; both pieces give K x1^2 / 2 there."
 - id: "impedance:field_potential|boundary|x <= x2 -> x < x2"
-  reason: The potential is continuous at the corner x2 (ln(x2 / x2) = 0); both pieces agree there.
+  reason: "The potential is continuous at the corner x2 (ln(x2 / x2) = 0); both pieces agree there."
 
 # ------------------------------------------------------------------ estimator
 - id: "estimator:StateEstimator.update|delete|self.momentum_integral = self._M * self.q_dot -> pass"
@@ -77,21 +77,21 @@
 
 # ------------------------------------------------------------------ plausibility
 - id: "plausibility:MomentumCheck.__init__|constant|[0.0] -> [1.0]"
-  reason: Ring slots are read only once written (the check waits for a full window).
+  reason: "Ring slots are read only once written (the check waits for a full window)."
 - id: "plausibility:MomentumCheck.__init__|constant|[0.0] -> [1.0] #2"
-  reason: Ring slots are read only once written (the check waits for a full window).
+  reason: "Ring slots are read only once written (the check waits for a full window)."
 - id: "plausibility:MomentumCheck.__init__|constant|[0.0] -> [1.0] #3"
-  reason: Ring slots are read only once written (the check waits for a full window).
+  reason: "Ring slots are read only once written (the check waits for a full window)."
 - id: "plausibility:MomentumCheck.__init__|constant|[0.0] -> [1.0] #4"
-  reason: Ring slots are read only once written (the check waits for a full window).
+  reason: "Ring slots are read only once written (the check waits for a full window)."
 - id: "plausibility:MomentumCheck.reset|constant|self._last_t = 0.0 -> self._last_t = 1.0"
-  reason: _last_t is read only with a previous sample (_last_theta not None), which sets it.
+  reason: "_last_t is read only with a previous sample (_last_theta not None), which sets it."
 - id: "plausibility:MomentumCheck.reset|constant|self._head = 0 -> self._head = 1"
   reason: >-
     The ring is circular and read only when full, relative to _head (oldest = _head, newest =
     _head - 1): where it starts does not matter.
 - id: "plausibility:MomentumCheck.update|boundary|abs(self._v[idx]) > v_max -> abs(self._v[idx]) >= v_max"
-  reason: A running maximum; replacing it by an equal value changes nothing.
+  reason: "A running maximum; replacing it by an equal value changes nothing."
 
 # ------------------------------------------------------------------ protocol
 - id: "packing:_to_raw|not|not inner.is_float -> inner.is_float"
@@ -116,7 +116,7 @@
     Float signals never reach _to_raw (refused first), so the condition is false and the linear
     signal takes cantools' own numeric_scaled_to_raw: the same formula.
 - id: "packing:_to_raw|delete|return lambda value: round((value - offset) / scale) -> pass"
-  reason: A fast path of cantools' numeric_scaled_to_raw for linear integer signals, which follows.
+  reason: "A fast path of cantools' numeric_scaled_to_raw for linear integer signals, which follows."
 - id: "units:_floor_counts|boundary|abs(x - n) < 1e-09 -> abs(x - n) <= 1e-09"
   reason: >-
     The allowance for float rounding of counts -> rad -> counts (~1e-12 counts); no position is
@@ -126,6 +126,6 @@
     The same allowance, 1e-9 or 2e-9 counts (3e-12 or 6e-12 rad): rounding of theta(n) is ~1e-12
     counts, and no encoder resolves a thousandth of a nanoradian.
 - id: "units:CountUnwrapper.update|arith|self.modulo // 2 -> self.modulo / 2"
-  reason: The modulo is a power of two (2^20): modulo // 2 == modulo / 2, compared with integers.
+  reason: "The modulo is a power of two (2^20): modulo // 2 == modulo / 2, compared with integers."
 - id: "units:CountUnwrapper.update|arith|self.modulo // 2 -> self.modulo / 2 #2"
-  reason: The modulo is a power of two (2^20): modulo // 2 == modulo / 2, compared with integers.
+  reason: "The modulo is a power of two (2^20): modulo // 2 == modulo / 2, compared with integers."
