@@ -302,6 +302,7 @@ def test_power_excess_starts_afresh_after_a_reset_and_never_goes_negative():
         lim.update(p, 0.0)
     lim.reset()
     lim.update(1.0, 0.0)
+    assert lim.power_excess == pytest.approx((1.0 - P_MAX) * h)
     for _ in range(3):
         lim.update(0.0, 0.0)
     assert lim.power_excess == 0.0  # what was before the reset is not subtracted again
