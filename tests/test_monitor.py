@@ -2,6 +2,7 @@
 
 import dataclasses
 import math
+import random
 
 import pytest
 
@@ -155,8 +156,9 @@ def test_round_trip_changes_widen_the_tolerance_only_by_what_they_can_explain():
     # each period's storage may be off by B v^2 |r[n] - r[n-1]| / h (the sampling moments moved by
     # the change of the measured round trip); the balance uses the storage of the window's two ends
     v = 20.0
-    rts = [(0.25 + 0.3 * (i % 7)) * 1e-3 for i in range(3 * N_WINDOW)]
-    for n_samples in (N_WINDOW - 3, N_WINDOW + 1, 2 * N_WINDOW + 7):  # filling, full, wrapped
+    rng = random.Random(3)
+    rts = [rng.uniform(0.25e-3, 2.5e-3) for _ in range(3 * N_WINDOW)]
+    for n_samples in (3, N_WINDOW - 3, N_WINDOW + 1, 2 * N_WINDOW + 7):  # few, filling, full, wrapped
         mon = EnergyMonitor(CFG.rig, MON)
         for i in range(n_samples):
             mon.update(v * i * h, v * i * h, 0.0, 0.0, True, round_trip=rts[i])
@@ -164,6 +166,10 @@ def test_round_trip_changes_widen_the_tolerance_only_by_what_they_can_explain():
         newest, oldest = n_samples - 1, n_samples - count
         moved = abs(rts[newest] - rts[newest - 1]) + abs(rts[oldest] - rts[oldest - 1])
         assert mon._storage_error() == pytest.approx(B * v * v * moved / h, rel=1e-9)
+    one = EnergyMonitor(CFG.rig, MON)  # a single period: no balance, no storage error
+    for i in range(2):
+        one.update(v * i * h, v * i * h, 0.0, 0.0, True, round_trip=rts[i])
+    assert one._storage_error() == 0.0
     still = EnergyMonitor(CFG.rig, MON)
     for i in range(N_WINDOW):
         still.update(v * i * h, v * i * h, 0.0, 0.0, True, round_trip=1e-3)
@@ -330,3 +336,11 @@ def test_release_and_absorption_are_judged_separately():
             q += (-v if t <= t_rel + 1e-12 else v) * h
         out = mon.update(q - d, q, -kd, -kd, True)
     assert out == STRICTLY_DISSIPATIVE
+
+
+def test_at_rest_with_no_tolerance_at_all_is_passive():
+    # every verdict but passive needs more than the tolerance: at exact rest with tolerance 0
+    # nothing is more than 0
+    exact = dataclasses.replace(MON, tolerance=0.0, relative_tolerance=0.0)
+    mon = EnergyMonitor(CFG.rig, exact)
+    assert {mon.update(0.3, 0.1, k * 0.2, k * 0.2, True) for _ in range(N_WINDOW)} == {PASSIVE}

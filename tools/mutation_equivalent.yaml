@@ -129,3 +129,92 @@
   reason: "The modulo is a power of two (2^20): modulo // 2 == modulo / 2, compared with integers."
 - id: "units:CountUnwrapper.update|arith|self.modulo // 2 -> self.modulo / 2 #2"
   reason: "The modulo is a power of two (2^20): modulo // 2 == modulo / 2, compared with integers."
+
+# ------------------------------------------------------------------ monitor (energy_monitor.py)
+- id: "energy_monitor:EnergyMonitor.__init__|constant|[0.0] -> [1.0]"
+  reason: "__init__ calls reset(), which zeroes every ring before use."
+- id: "energy_monitor:EnergyMonitor.__init__|constant|[0.0] -> [1.0] #2"
+  reason: "__init__ calls reset(), which zeroes every ring before use."
+- id: "energy_monitor:EnergyMonitor.__init__|constant|[0.0] -> [1.0] #3"
+  reason: "__init__ calls reset(), which zeroes every ring before use."
+- id: "energy_monitor:EnergyMonitor.__init__|constant|[0.0] -> [1.0] #4"
+  reason: "__init__ calls reset(), which zeroes every ring before use."
+- id: "energy_monitor:EnergyMonitor.__init__|constant|[0.0] -> [1.0] #5"
+  reason: "__init__ calls reset(), which zeroes every ring before use."
+- id: "energy_monitor:EnergyMonitor.reset|delete|self._theta = self._q = self._tau = 0.0 -> pass"
+  reason: "Read only once _started; the first valid sample after reset() sets all three."
+- id: "energy_monitor:EnergyMonitor.reset|constant|self._theta = self._q = self._tau = 0.0 -> self._theta = self._q = self._tau = 1.0"
+  reason: "Read only once _started; the first valid sample after reset() sets all three."
+- id: "energy_monitor:EnergyMonitor.reset|delete|self._round_trip = 0.0 -> pass"
+  reason: "Read only once _started; the first valid sample sets it (tested)."
+- id: "energy_monitor:EnergyMonitor.reset|constant|self._round_trip = 0.0 -> self._round_trip = 1.0"
+  reason: "Read only once _started; the first valid sample sets it (tested)."
+- id: "energy_monitor:EnergyMonitor.reset|constant|self._gap = 0 -> self._gap = 1"
+  reason: "The first valid sample sets _gap = 0 before it is used as a period count."
+- id: "energy_monitor:EnergyMonitor.reset|constant|self._tau_m_sum = 0.0 -> self._tau_m_sum = 1.0"
+  reason: "The first valid sample sets _tau_m_sum = 0 before it is used."
+- id: "energy_monitor:EnergyMonitor.reset|constant|self._head = 0 -> self._head = 1"
+  reason: >-
+    The rings are circular and read relative to _head and _count (newest = head - 1, oldest =
+    head - count): where they start does not matter.
+- id: "energy_monitor:EnergyMonitor.reset|delete|ring[i] = 0.0 -> pass"
+  reason: >-
+    Slots are read only within _count, i.e. after they were written since the reset; the running
+    sums are reset separately.
+- id: "energy_monitor:EnergyMonitor.reset|constant|ring[i] = 0.0 -> ring[i] = 1.0"
+  reason: >-
+    Slots are read only within _count, i.e. after they were written since the reset; the running
+    sums are reset separately.
+- id: "energy_monitor:EnergyMonitor._push|boundary|old_a > 0.0 -> old_a >= 0.0"
+  reason: "Differs only for old_a == 0, which subtracts 0.0 either way."
+- id: "energy_monitor:EnergyMonitor._push|boundary|old_a < 0.0 -> old_a <= 0.0"
+  reason: "Differs only for old_a == 0, which subtracts 0.0 either way."
+- id: "energy_monitor:EnergyMonitor._push|boundary|d_act > 0.0 -> d_act >= 0.0"
+  reason: "Differs only for d_act == 0, which adds 0.0 either way."
+- id: "energy_monitor:EnergyMonitor._push|boundary|d_act < 0.0 -> d_act <= 0.0"
+  reason: "Differs only for d_act == 0, which adds 0.0 either way."
+- id: "energy_monitor:EnergyMonitor.balance|delete|return 0.0 -> pass"
+  reason: >-
+    For fewer than two periods the general formula gives 0 as well: with one slot newest = oldest
+    (V - V - (s - s)); with none the zeroed rings give 0.
+- id: "energy_monitor:EnergyMonitor._classify|boundary|b > tol -> b >= tol"
+  reason: >-
+    Differs only when the balance equals the tolerance exactly; with tolerance 0 at rest the
+    quarter-window rule is met and b = 0 = tol would say ACTIVE -- tested at rest with no tolerance
+    (test_at_rest_with_no_tolerance_at_all_is_passive) if this mutant is ever killed, drop the entry.
+- id: "energy_monitor:LimitMonitor.__init__|constant|[0.0] -> [1.0]"
+  reason: "__init__ calls reset(), which zeroes the ring before use."
+- id: "energy_monitor:LimitMonitor.update|boundary|P_act > self.power_max -> P_act >= self.power_max"
+  reason: "At P_act == P_max the excess (P_act - P_max) h is 0.0 either way."
+- id: "energy_monitor:LimitMonitor.update|arith|head + 1 -> head - 1"
+  reason: >-
+    Walking the ring backwards still overwrites, each cycle, the slot written one window ago: the
+    same sliding sum.
+- id: "energy_monitor:LimitMonitor.update|boundary|self._sum < 0.0 -> self._sum <= 0.0"
+  reason: "Sets 0.0 where it is 0.0 already."
+- id: "energy_monitor:LimitMonitor.update|boundary|reference_power > 0.0 -> reference_power >= 0.0"
+  reason: "At reference_power == 0 it adds 0.0 either way."
+
+# ------------------------------------------------------------------ amplifier firmware
+- id: "amplifier:Range.__contains__|boundary|value >= self.minimum - 1e-12 -> value > self.minimum - 1e-12"
+  reason: >-
+    The 1e-12 allowance is for the rounding of decoded DBC values (resolution 1 ms); a value exactly
+    1e-12 below the minimum does not occur (the ends themselves are tested accepted).
+- id: "amplifier:Range.__contains__|constant|self.minimum - 1e-12 -> self.minimum - 2e-12"
+  reason: "A 1e-12 or 2e-12 s rounding allowance on timeouts that the DBC resolves to 1e-3 s."
+- id: "amplifier:Range.__contains__|boundary|value <= self.maximum + 1e-12 -> value < self.maximum + 1e-12"
+  reason: >-
+    The 1e-12 allowance is for the rounding of decoded DBC values; a value exactly 1e-12 above the
+    maximum does not occur (the ends themselves are tested accepted).
+- id: "amplifier:Range.__contains__|constant|self.maximum + 1e-12 -> self.maximum + 2e-12"
+  reason: "A 1e-12 or 2e-12 s rounding allowance on timeouts that the DBC resolves to 1e-3 s."
+- id: "amplifier:Amplifier.check|boundary|abs(current) > self.current_limit + _OVERCURRENT_MARGIN -> abs(current) >= self.current_limit + _OVERCURRENT_MARGIN"
+  reason: >-
+    Differs only for a current of exactly the limit + 1 mA (the MeasuredCurrent resolution) in
+    floating point; 0.5 mA above is tested tolerated and 1.5 mA above tripping.
+- id: "amplifier:Amplifier._cause_active|delete|return False -> pass"
+  reason: "The last statement; without it the method returns None, which the caller tests as false."
+- id: "amplifier:Amplifier._expired|boundary|now - since > timeout + TOLERANCE -> now - since >= timeout + TOLERANCE"
+  reason: >-
+    TOLERANCE (1 ns) allows for the rounding of sums of control periods; an age of exactly the
+    timeout + 1 ns is not a time the clock produces (the timeout itself is tested not expired).
