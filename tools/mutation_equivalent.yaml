@@ -177,11 +177,6 @@
   reason: >-
     For fewer than two periods the general formula gives 0 as well: with one slot newest = oldest
     (V - V - (s - s)); with none the zeroed rings give 0.
-- id: "energy_monitor:EnergyMonitor._classify|boundary|b > tol -> b >= tol"
-  reason: >-
-    Differs only when the balance equals the tolerance exactly; with tolerance 0 at rest the
-    quarter-window rule is met and b = 0 = tol would say ACTIVE -- tested at rest with no tolerance
-    (test_at_rest_with_no_tolerance_at_all_is_passive) if this mutant is ever killed, drop the entry.
 - id: "energy_monitor:LimitMonitor.__init__|constant|[0.0] -> [1.0]"
   reason: "__init__ calls reset(), which zeroes the ring before use."
 - id: "energy_monitor:LimitMonitor.update|boundary|P_act > self.power_max -> P_act >= self.power_max"
