@@ -8,7 +8,8 @@ targeted tests (:data:`MODULES`), with a per-mutant timeout.  A mutant the tests
 *killed*; one they pass on *survived*: either a missing test or an equivalent mutant (same
 behaviour), which ``tools/mutation_equivalent.yaml`` lists with the reason.
 
-    python tools/mutation.py                       # every module (make mutation)
+    python tools/mutation.py                       # the issue's eight modules (make mutation)
+    python tools/mutation.py --all                 # also release and release_bound
     python tools/mutation.py --module supervisor   # one (make mutation MODULE=supervisor)
     python tools/mutation.py --module supervisor --list   # the mutants, not run
     python tools/mutation.py --module impedance --only limited_damping   # some of its mutants
@@ -62,9 +63,14 @@ MODULES: dict[str, Target] = {
     "protocol": Target(("sea_hil.protocol.e2e", "sea_hil.protocol.units", "sea_hil.protocol.packing",
                         "sea_hil.protocol.codec"), ("tests/test_protocol.py", "tests/test_packing.py")),
     "amplifier": Target(("sea_hil.rig.amplifier",), ("tests/test_amplifier.py",)),
+    # new safety code after the issue: not in the default run (their tests take ~15 s each)
     "release": Target(("sea_hil.control.release",), ("tests/test_release_aware.py",)),
     "release_bound": Target(("sea_hil.safety.release_bound",), ("tests/test_release_bound.py",)),
 }
+
+#: what a run without --module covers: the modules whose scores issue 16 sets targets for
+DEFAULT = ("supervisor", "impedance", "monitor", "plausibility", "torque_loop", "estimator", "protocol",
+           "amplifier")
 
 # ---------------------------------------------------------------------------- operators
 
@@ -546,12 +552,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--module", action="append", choices=sorted(MODULES),
-                        help="a module to run (repeatable; default: all)")
+                        help=f"a module to run (repeatable; default: {', '.join(DEFAULT)})")
+    parser.add_argument("--all", action="store_true", help="every module, also release and release_bound")
     parser.add_argument("--only", help="run only the mutants whose id contains this text")
     parser.add_argument("--list", action="store_true", help="list the mutants, do not run them")
     parser.add_argument("--out", type=Path, default=ROOT / "runs" / "mutation", help="report folder")
     args = parser.parse_args(argv)
-    names = args.module or list(MODULES)
+    names = list(MODULES) if args.all else args.module or list(DEFAULT)
     equivalent = load_equivalent()
     if args.list:
         for name in names:
