@@ -197,7 +197,7 @@ def _short(node: ast.AST) -> str:
     return text if len(text) <= 120 else text[:117] + "..."
 
 
-def _constant_variant(value: object) -> object | None:
+def _constant_variant(value: object) -> bool | int | float | None:
     if isinstance(value, bool):
         return not value
     if isinstance(value, int):
@@ -319,9 +319,10 @@ def generate(module: str, source: str) -> list[Mutant]:
             else:  # the expression the constant is in, with the constant changed
                 before = _short(context)
                 twin = copy.deepcopy(context)
+                assert isinstance(node, ast.Constant)
                 old = next(n for n in ast.walk(twin) if isinstance(n, ast.Constant)
-                           and n.value == node.value and getattr(n, "col_offset", -1) == node.col_offset
-                           and getattr(n, "lineno", -1) == node.lineno)
+                           and n.value == node.value and n.col_offset == node.col_offset
+                           and n.lineno == node.lineno)
                 if twin is old:
                     after = _short(_apply(old, variant))
                 else:
