@@ -344,3 +344,17 @@ def test_at_rest_with_no_tolerance_at_all_is_passive():
     exact = dataclasses.replace(MON, tolerance=0.0, relative_tolerance=0.0)
     mon = EnergyMonitor(CFG.rig, exact)
     assert {mon.update(0.3, 0.1, k * 0.2, k * 0.2, True) for _ in range(N_WINDOW)} == {PASSIVE}
+
+
+def test_without_tolerance_strictly_dissipative_is_nothing_released_at_all():
+    # the paper's definition: P_act <= 0 at the port; exact binary positions make every work sum
+    # exact, so nothing is released and the balance closes to 0
+    exact = dataclasses.replace(MON, tolerance=0.0, relative_tolerance=0.0)
+    mon = EnergyMonitor(CFG.rig, exact)
+    step, d = 2.0 ** -9, 0.25  # rad per period, deflection
+    tau = k * -d
+    out = None
+    for n in range(N_WINDOW):
+        q = n * step
+        out = mon.update(q - d, q, k * ((q - d) - q), tau, True)
+    assert out == STRICTLY_DISSIPATIVE and mon.balance() == 0.0

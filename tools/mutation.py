@@ -558,7 +558,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", help="run only the mutants whose id contains this text")
     parser.add_argument("--list", action="store_true", help="list the mutants, do not run them")
     parser.add_argument("--out", type=Path, default=ROOT / "runs" / "mutation", help="report folder")
+    parser.add_argument("--equivalent-table", action="store_true",
+                        help="print the equivalent mutants as a markdown list (for docs/testing.md)")
     args = parser.parse_args(argv)
+    if args.equivalent_table:
+        for key, reason in load_equivalent().items():
+            print(f"- `{key}`: {reason}")
+        return 0
     names = list(MODULES) if args.all else args.module or list(DEFAULT)
     equivalent = load_equivalent()
     if args.list:
