@@ -17,6 +17,9 @@ category1_damping: 0.04        # Nm s/rad during the category 1 stop
 model_check_window: 0.05       # s: motor-side momentum check B dtheta_dot = int (tau_m - tau) dt (eq. 3) ...
 model_check_tolerance: 0.002   # Nm s: ... may be off by this, plus encoder quantisation, friction and ...
 model_check_relative: 0.1      # ... 10 % of the net torque impulse (Kt, B); beyond that an encoder is wrong
+max_error_frames: 10           # CAN error frames tolerated within error_frame_window; one more = cat. 0 ...
+error_frame_window: 1.0        # ... s (error-passive or bus-off of the host's controller: cat. 0 at once)
+max_clock_drift: 0.02          # a node's clock (heartbeat Uptime) may run 2 % off the host's; more = cat. 0
 bringup_timeout: 2.0           # s to wait for each bring-up step
 user_stop_category: 0          # an operator stop (Ctrl-C, SIGTERM): 0 = torque off at once, 1 = controlled
 post_stop_observation: 0.25    # s of Sync with torque off after the stop: the log shows its effect

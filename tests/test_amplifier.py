@@ -38,6 +38,12 @@ def amp() -> Amplifier:
     return Amplifier(CFG, RANGES)
 
 
+def command(a: Amplifier, cmd: AmpCommand, now: float) -> Reaction:
+    """``cmd`` as the host sends it: the first command after a valid Sync with its SyncEcho."""
+    a.sync(cmd.sync_echo)
+    return a.command(cmd, now)
+
+
 def frames(r: Reaction, kind: type) -> list:
     return [o for o in r.outputs if isinstance(o, kind)]
 
@@ -49,7 +55,7 @@ def ack(r: Reaction) -> Ack:
 
 def enabled(at: float = 0.0) -> Amplifier:
     a = Amplifier(CFG, RANGES)
-    a.command(ON, at)
+    command(a, ON, at)
     assert a.state is AmpState.ENABLED
     return a
 
@@ -78,20 +84,20 @@ def test_power_on_disabled_with_the_configured_defaults(amp):
 
 
 def test_enable_holds_the_setpoint_and_disable_switches_the_power_stage_off(amp):
-    r = amp.command(AmpCommand(current=0.7, enable=True), 0.0)
+    r = command(amp, AmpCommand(current=0.7, enable=True), 0.0)
     assert amp.state is AmpState.ENABLED and amp.node_state is NodeState.OPERATIONAL
     assert amp.applied_current == pytest.approx(0.7) and not r.current_off
     assert [e.text for e in frames(r, Event)] == ["amplifier: enabled by host"]
     amp.check(0.5 * CFG.command_timeout, theta_dot=0.0, current=0.7)
     assert amp.applied_current == pytest.approx(0.7)  # held (ZOH) until the next command
-    r = amp.command(OFF, 0.01)
+    r = command(amp, OFF, 0.01)
     assert amp.state is AmpState.DISABLED and r.current_off
     assert amp.setpoint == 0.0 and amp.applied_current == 0.0
 
 
 def test_a_non_finite_setpoint_commands_zero_current():
     a = enabled()
-    a.command(AmpCommand(current=math.nan, enable=True), 0.001)
+    command(a, AmpCommand(current=math.nan, enable=True), 0.001)
     assert a.state is AmpState.ENABLED and a.applied_current == 0.0
 
 
@@ -128,7 +134,7 @@ def test_command_watchdog_latches_after_command_timeout():
 
 
 def test_command_watchdog_is_armed_only_while_enabled(amp):
-    amp.command(OFF, 0.0)
+    command(amp, OFF, 0.0)
     assert not amp.check(10.0, theta_dot=0.0, current=0.0).outputs
     assert amp.faults == AmpFault.NONE
 
@@ -137,9 +143,9 @@ def test_fault_ignores_enable_commands_until_fault_reset():
     a = enabled()
     timed_out(a, 0.0)
     for k in range(3):
-        r = a.command(ON, 1.0 + k * 0.005)
+        r = command(a, ON, 1.0 + k * 0.005)
         assert a.state is AmpState.FAULT and a.applied_current == 0.0 and not r.outputs
-    a.command(AmpCommand(current=0.0, enable=False), 1.009)  # nor does Enable=0 leave FAULT
+    command(a, AmpCommand(current=0.0, enable=False), 1.009)  # nor does Enable=0 leave FAULT
     assert a.state is AmpState.FAULT and a.setpoint == 0.0
     # the commands removed the cause: the reset is accepted, and it leaves the amplifier DISABLED
     r = reset(a, 1.011)
@@ -147,7 +153,7 @@ def test_fault_ignores_enable_commands_until_fault_reset():
     assert frames(r, Emergency) == [Emergency(Node.AMPLIFIER, ErrorCode.COMMAND_TIMEOUT,
                                               AmpFault.NONE, False)]
     assert a.state is AmpState.DISABLED and a.faults == AmpFault.NONE and a.applied_current == 0.0
-    a.command(ON, 1.012)
+    command(a, ON, 1.012)
     assert a.state is AmpState.ENABLED
 
 
@@ -189,7 +195,7 @@ def test_overvelocity_latches_and_resets_only_below_the_limit():
     fast = 1.1 * CFG.max_velocity
     a.check(0.001, theta_dot=-fast, current=0.5)
     assert a.faults == AmpFault.OVERVELOCITY and a.state is AmpState.FAULT
-    a.command(ON, 0.002)  # ignored, but feeds the command watchdog
+    command(a, ON, 0.002)  # ignored, but feeds the command watchdog
     assert ack(reset(a, 0.003, theta_dot=fast)).result is AckResult.CAUSE_ACTIVE
     assert ack(reset(a, 0.004, theta_dot=0.5 * CFG.max_velocity)).result is AckResult.ACCEPTED
 
@@ -281,9 +287,9 @@ def test_an_injected_fault_latches_like_a_trip_and_resets_once_its_window_ended(
     r = a.inject(_injected(AmplifierFaultCause.OVERTEMPERATURE, at=1.0, duration=0.5))
     assert a.state is AmpState.FAULT and a.faults == AmpFault.OVERTEMPERATURE and r.current_off
     assert [e.error_code for e in frames(r, Emergency)] == [ErrorCode.OVERTEMPERATURE]
-    a.command(OFF, 1.2)
+    command(a, OFF, 1.2)
     assert ack(reset(a, 1.2, t=1.2)).result is AckResult.CAUSE_ACTIVE
-    a.command(OFF, 1.6)
+    command(a, OFF, 1.6)
     assert ack(reset(a, 1.6, t=1.6)).result is AckResult.ACCEPTED
     assert a.state is AmpState.DISABLED
 
@@ -292,5 +298,50 @@ def test_a_one_shot_injected_fault_resets_at_once():
     a = enabled()
     a.inject(_injected(AmplifierFaultCause.INTERNAL, at=1.0, duration=0.0))
     assert a.faults == AmpFault.INTERNAL
-    a.command(OFF, 1.0)
+    command(a, OFF, 1.0)
     assert ack(reset(a, 1.0, t=1.0)).result is AckResult.ACCEPTED
+
+
+# ---------------------------------------------------------------- freshness (PROTOCOL.md section 4)
+
+
+def test_an_enable_needs_the_syncecho_of_the_latest_sync_and_counts_as_rejected_otherwise(amp):
+    r = amp.command(ON, 0.0)  # before any Sync
+    assert amp.state is AmpState.DISABLED and amp.rejected_commands == 1
+    assert any("stale" in e.text for e in frames(r, Event))
+    amp.sync(7)
+    amp.command(AmpCommand(current=0.5, enable=True, sync_echo=6), 0.001)  # the previous cycle's
+    assert amp.state is AmpState.DISABLED and amp.rejected_commands == 2
+    amp.command(AmpCommand(current=0.5, enable=True, sync_echo=7), 0.002)
+    assert amp.state is AmpState.ENABLED and amp.setpoint == 0.5 and amp.rejected_commands == 2
+
+
+def test_only_one_enable_per_sync_and_a_disable_is_always_accepted(amp):
+    amp.sync(1)
+    amp.command(AmpCommand(current=0.5, enable=True, sync_echo=1), 0.0)
+    amp.command(AmpCommand(current=2.0, enable=True, sync_echo=1), 0.001)  # a second one: stale
+    assert amp.setpoint == 0.5 and amp.rejected_commands == 1
+    amp.command(AmpCommand(current=0.0, enable=False, sync_echo=200), 0.002)  # any SyncEcho
+    assert amp.state is AmpState.DISABLED and amp.rejected_commands == 1
+
+
+def test_a_replayed_enable_after_a_disable_never_turns_torque_back_on(amp):
+    # The defect: a command recorded 13-15 commands earlier passes the 4-bit alive counter; its
+    # SyncEcho is that of an old cycle, so it is stale whatever its counter.
+    recorded = []
+    for k in range(20):
+        amp.sync(k)
+        cmd = AmpCommand(current=0.8, enable=True, sync_echo=k)
+        recorded.append(cmd)
+        amp.command(cmd, k * 0.005)
+    amp.sync(20)
+    amp.command(OFF, 0.1)
+    for k, old in enumerate(recorded[-15:-12]):
+        amp.sync(21 + k)
+        amp.command(old, 0.105 + k * 0.005)
+        assert amp.state is AmpState.DISABLED and amp.applied_current == 0.0
+    assert amp.rejected_commands == 3
+    # the stale commands did not feed the command watchdog either (nothing to feed while DISABLED)
+    amp.sync(30)
+    amp.command(AmpCommand(current=0.4, enable=True, sync_echo=30), 0.2)  # a fresh enable does
+    assert amp.state is AmpState.ENABLED and amp.applied_current == 0.4

@@ -125,7 +125,8 @@ def test_a_host_heartbeat_lost_during_bringup_is_reset_and_the_run_comes_up(tmp_
     assert any("HOST_HEARTBEAT_LOST" in t and "during bring-up" in t for t in texts), texts
 
 
-# fault kind -> (scenario fault entry, acceptable reasons, stop category)
+# fault kind -> (scenario fault entry, acceptable reasons, stop category); a lost AmpStatus stream
+# stops like lost feedback (max_missed_samples), long before its node's heartbeat times out
 FAULTS = {
     "drop encoder frames": ({"kind": "drop", "node": "encoder"}, {"FEEDBACK_LOST"}, 0),
     "delay encoder frames past the deadline": (
@@ -141,10 +142,10 @@ FAULTS = {
                             {"MOMENTUM_MISMATCH"}, 0),
     "babbling node floods the bus at ID 0": ({"kind": "babble", "node": "encoder", "count": 1000},
                                              {"FEEDBACK_LOST"}, 0),
-    "amplifier silent": ({"kind": "silent", "node": "amplifier"}, {"HEARTBEAT_LOST"}, 0),
-    "drop amplifier frames": ({"kind": "drop", "node": "amplifier"}, {"HEARTBEAT_LOST"}, 0),
-    "corrupt amplifier CRC": ({"kind": "corrupt_crc", "node": "amplifier"}, {"HEARTBEAT_LOST"}, 0),
-    "freeze amplifier counter": ({"kind": "freeze_counter", "node": "amplifier"}, {"HEARTBEAT_LOST"}, 0),
+    "amplifier silent": ({"kind": "silent", "node": "amplifier"}, {"FEEDBACK_LOST"}, 0),
+    "drop amplifier frames": ({"kind": "drop", "node": "amplifier"}, {"FEEDBACK_LOST"}, 0),
+    "corrupt amplifier CRC": ({"kind": "corrupt_crc", "node": "amplifier"}, {"FEEDBACK_LOST"}, 0),
+    "freeze amplifier counter": ({"kind": "freeze_counter", "node": "amplifier"}, {"FEEDBACK_LOST"}, 0),
     "amplifier internal fault": ({"kind": "amplifier_fault", "node": "amplifier", "fault": "internal"},
                                  {"EMERGENCY", "AMPLIFIER_FAULT"}, 0),
     "amplifier overtemperature": (

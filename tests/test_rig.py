@@ -256,10 +256,16 @@ def test_corrupt_and_stale_commands_are_rejected_counted_and_do_not_feed_the_wat
 
 def test_repeated_counter_command_is_rejected(host):
     _enable(host, current=0.3)
-    good = host.ep.make(AmpCommand(current=0.7, enable=True))
+    host.send(Sync(host.cycle))
+    host.collect()
+    echo = host.cycle & 0xFF
+    good = host.ep.make(AmpCommand(current=0.7, enable=True, sync_echo=echo))
     host.send_raw(good)
     assert host.rig.setpoint == pytest.approx(0.7)
-    again = host.codec.encode(AmpCommand(current=1.5, enable=True), host.ep.counters._next["AmpCommand"] - 1)
+    host.send(Sync(host.cycle + 1))  # a new cycle, so only the counter makes the repeat stale
+    host.collect()
+    again = host.codec.encode(AmpCommand(current=1.5, enable=True, sync_echo=(echo + 1) & 0xFF),
+                              host.ep.counters._next["AmpCommand"] - 1)
     host.send_raw(again)
     assert host.rig.setpoint == pytest.approx(0.7)
     assert host.rig.rejected_commands == 1
@@ -541,3 +547,31 @@ def test_the_scenario_starts_when_a_host_brings_the_rig_up_not_when_the_rig_star
         assert any("starts again" in text for _t, _level, text in h.events)
     finally:
         h.close()
+
+
+@pytest.mark.parametrize("back", [13, 14, 15])
+def test_a_command_replayed_after_the_disable_is_rejected_even_when_its_counter_looks_fresh(host, back):
+    # Record the AmpCommand frames as they went on the bus, disable, then re-send the one sent
+    # `back` commands before the disable: its 4-bit alive counter is within the accepted advance
+    # (1..3) again, but its SyncEcho is an old cycle's.
+    sent = []
+    for _ in range(20):
+        host.send(Sync(host.cycle))
+        host.collect()
+        msg = host.ep.make(AmpCommand(current=0.6, enable=True, sync_echo=host.cycle & 0xFF), host.t)
+        sent.append(msg)
+        host.send_raw(msg)
+        host.cycle += 1
+        host.t = round(host.t + host.dt, 12)
+    assert host.rig.amp_state is AmpState.ENABLED
+    host.send(Sync(host.cycle))
+    host.collect()
+    host.send(AmpCommand(current=0.0, enable=False, sync_echo=host.cycle & 0xFF))
+    assert host.rig.amp_state is AmpState.DISABLED
+    host.cycle += 1
+    host.send(Sync(host.cycle))
+    host.collect()
+    before = host.rig.rejected_commands
+    host.send_raw(sent[len(sent) - back])
+    assert host.rig.amp_state is AmpState.DISABLED and host.rig.setpoint == 0.0
+    assert host.rig.rejected_commands == before + 1

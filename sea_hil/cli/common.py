@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -16,6 +17,59 @@ from sea_hil.errors import ConfigError
 from sea_hil.host.bus import BusSpec
 from sea_hil.log.live import LiveSettings, parse_endpoint
 from sea_hil.resources import CONFIG_DIR
+
+
+def _positive(text: str, unit: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number ({unit})") from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number of {unit} > 0")
+    return value
+
+
+def seconds(text: str) -> float:
+    """argparse type: a finite duration > 0 s (``--duration 0``, ``nan``, ``inf`` are usage errors)."""
+    return _positive(text, "seconds")
+
+
+def hertz(text: str) -> float:
+    """argparse type: a finite rate > 0 Hz (the config then checks its range)."""
+    return _positive(text, "Hz")
+
+
+def non_negative(text: str) -> float:
+    """argparse type: a finite number >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value >= 0.0):
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a finite number >= 0")
+    return value
+
+
+def output_folder(path: Path, option: str) -> Path:
+    """``path`` as a folder to write into (created); :class:`ConfigError` when it is a file."""
+    if path.exists() and not path.is_dir():
+        raise ConfigError(option, str(path), "is a file; give a folder to write into")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(option, str(path), f"cannot create the folder: {exc.strerror or exc}") from None
+    return path
+
+
+def output_file(path: Path, option: str) -> Path:
+    """``path`` as a new file to write; :class:`ConfigError` when it is a folder or exists."""
+    if path.is_dir():
+        raise ConfigError(option, str(path), "is a folder; give a file name")
+    if path.exists():
+        raise ConfigError(option, str(path), "exists; nothing overwrites a log (choose another name)")
+    if path.parent.exists() and not path.parent.is_dir():
+        raise ConfigError(option, str(path), f"{path.parent} is a file, not a folder")
+    return path
 
 
 def add_config_args(parser: argparse.ArgumentParser) -> None:

@@ -22,7 +22,7 @@ from collections.abc import Callable
 from datetime import datetime
 from pathlib import Path
 
-from sea_hil.cli.common import add_config_args
+from sea_hil.cli.common import add_config_args, output_folder
 from sea_hil.cli.terminal import StatusLine, wrapped_printer
 from sea_hil.config.loading import load_config, load_scenario
 from sea_hil.control.stability import check_stability
@@ -42,6 +42,7 @@ from sea_hil.experiments.paper import (
 )
 from sea_hil.host.driver import Driver
 from sea_hil.host.signals import stop_on_signals
+from sea_hil.log.writer import rename_no_overwrite
 from sea_hil.resources import CONFIG_DIR, layout_path
 from sea_hil.session import RunOptions, run_session
 
@@ -193,12 +194,14 @@ def _rerun(args: argparse.Namespace, settings: env_mod.SweepSettings, out: Path,
     [status] = env_mod.law_status(args.config_dir, list(args.overrides), [args.law])
     if not status.available:
         raise ConfigError("command line", "--law", f"{args.law} is not available: {status.reason}")
-    out.mkdir(parents=True, exist_ok=True)
+    output_folder(out, "--out")
     log_path = out / f"envelope-{args.law}-q{q0:.4f}.mcap.tmp"  # named by its phase once known
     with stop_on_signals() as request:
         run, bound, tried = env_mod.rerun_point(args.config_dir, list(args.overrides), args.law, q0,
                                                 args.phase, settings, log_path, stop=request)
-    log_path = log_path.replace(out / f"envelope-{args.law}-q{q0:.4f}-phase{run.phase:g}.mcap")
+    named = out / f"envelope-{args.law}-q{q0:.4f}-phase{run.phase:g}.mcap"
+    rename_no_overwrite(log_path, named)
+    log_path = named
     if request.signal is not None:
         print(f"sea-hil experiment: stopped by the operator (log {log_path})", file=sys.stderr)
         return 128 + request.signal
@@ -227,7 +230,7 @@ def run_paper(args: argparse.Namespace) -> int:
     from sea_hil.log.plot import plot_log
 
     out: Path = args.out or Path("runs") / f"paper-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
-    out.mkdir(parents=True, exist_ok=True)
+    output_folder(out, "--out")
     overrides = list(args.overrides)
     note = wrapped_printer(stream=sys.stderr)
     if any(o.split("=", 1)[0].strip() == "controller.safety.modulation" for o in overrides):

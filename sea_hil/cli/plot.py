@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from sea_hil.cli.common import output_folder
 from sea_hil.log.plot import plot_log
 
 
@@ -15,7 +16,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    paths = plot_log(args.log, args.output)
+    paths = plot_log(args.log, output_folder(args.output, "-o"))
     for p in paths:
         print(p)
     return 0

@@ -9,7 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from sea_hil.cli.common import add_bus_arg, parse_bus
+from sea_hil.cli.common import add_bus_arg, non_negative, parse_bus
 from sea_hil.errors import ConfigError
 from sea_hil.log.export import load_frames
 from sea_hil.log.replay import HARDWARE_FLAG, refusal, replay_frames
@@ -19,7 +19,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("log", type=Path, help="MCAP log")
     add_bus_arg(parser, "bus to send on: udp_multicast:ff11::5ea (a host in another process hears it) "
                         "or virtual:NAME; any other bus needs " + HARDWARE_FLAG)
-    parser.add_argument("--speed", type=float, default=1.0,
+    parser.add_argument("--speed", type=non_negative, default=1.0,
                         help="time scale: 1 = recorded timing, 2 = twice as fast, 0 = no waiting")
     parser.add_argument("--include-host-frames", action="store_true",
                         help="also send the host's frames (/can/tx); needs " + HARDWARE_FLAG)

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import re
 import sys
 import textwrap
 from datetime import datetime
@@ -25,9 +27,13 @@ from sea_hil.cli.common import (
     add_scenario_arg,
     announce_live,
     config_from_args,
+    hertz,
     live_from_args,
+    non_negative,
+    output_file,
     parse_bus,
     parse_bus_options,
+    seconds,
 )
 from sea_hil.cli.terminal import COLUMNS, StatusLine
 from sea_hil.config.loading import load_scenario
@@ -62,8 +68,9 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
                       help="simulated time (default with the in-process rig)")
     mode.add_argument("--realtime", dest="lockstep", action="store_false",
                       help="wall-clock time (always with --bus)")
-    parser.add_argument("--rate", type=float, help="control rate in Hz (overrides rig.control_rate)")
-    parser.add_argument("--duration", type=float, help="s, simulated in lockstep (default: the scenario's)")
+    parser.add_argument("--rate", type=hertz, help="control rate in Hz (overrides rig.control_rate)")
+    parser.add_argument("--duration", type=seconds,
+                        help="s, simulated in lockstep (default: the scenario's)")
     parser.add_argument("--safety", choices=sorted(SAFETY_OVERRIDES), default=None,
                         help="energy-based modulation: on (the paper's eqs. 16-19), off, release-aware "
                              "(the paper's law, a hold-torque cap and a release reflex), or strictly "
@@ -71,7 +78,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--log", type=Path, default=None,
                         help="MCAP log path (default runs/<time>-<scenario>.mcap)")
     parser.add_argument("--no-log", action="store_true", help="do not write an MCAP log")
-    parser.add_argument("--log-epoch", type=float, default=None, metavar="S",
+    parser.add_argument("--log-epoch", type=non_negative, default=None, metavar="S",
                         help="lockstep: start the log's time line at S s since the Unix epoch "
                              "(default: the run's wall-clock start); fixed, two runs write identical files")
     add_live_args(parser)
@@ -84,7 +91,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
 def overrides_from_args(args: argparse.Namespace) -> list[str]:
     """``--rate`` and ``--safety`` as config overrides (applied after ``--set``)."""
     extra = list(args.overrides)
-    if getattr(args, "rate", None):
+    if getattr(args, "rate", None) is not None:
         extra.append(f"rig.control_rate={args.rate}")
     if getattr(args, "safety", None):
         extra += SAFETY_OVERRIDES[args.safety]
@@ -168,8 +175,23 @@ def print_summary(result: RunResult, file: TextIO = sys.stdout) -> None:
 
 
 def default_log_path(scenario: str, out_dir: Path = Path("runs")) -> Path:
-    stamp = datetime.now().strftime("%Y%m%d-%H%M%S")
-    return out_dir / f"{stamp}-{scenario}.mcap"
+    """``runs/<time>-<scenario>.mcap``, unique: milliseconds and the process ID in the time stamp,
+    and a counter if that name is taken; the scenario name is made a safe file name first (a name
+    such as ``../../x`` stays inside ``out_dir``).  The writer creates the file exclusively."""
+    now = datetime.now()
+    stem = f"{now:%Y%m%d-%H%M%S}.{now.microsecond // 1000:03d}-{os.getpid()}-{safe_file_name(scenario)}"
+    path = out_dir / f"{stem}.mcap"
+    n = 1
+    while path.exists() or path.with_name(path.name + ".part").exists():
+        n += 1
+        path = out_dir / f"{stem}-{n}.mcap"
+    return path
+
+
+def safe_file_name(name: str) -> str:
+    """``name`` as one file name: letters, digits, ``-``, ``_`` and ``.`` only, no leading dot."""
+    cleaned = re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._") or "run"
+    return cleaned[:80]
 
 
 def choose_bus(args: argparse.Namespace, config: Config) -> BusSpec | None:
@@ -198,7 +220,7 @@ def run(args: argparse.Namespace) -> int:
     if bus is not None and lockstep:
         raise ConfigError("--lockstep", str(bus),
                           "lockstep needs the built-in virtual rig; a run on a bus is real time")
-    log_path = None if args.no_log else (args.log or default_log_path(scenario.name))
+    log_path = None if args.no_log else output_file(args.log or default_log_path(scenario.name), "--log")
     status = None if args.quiet else RunStatus()
     mode = "lockstep" if lockstep else "real time"
     where = "built-in virtual rig" if bus is None else str(bus)

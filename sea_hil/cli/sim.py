@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import math
 import sys
 import threading
 import time
@@ -32,11 +31,12 @@ from sea_hil.cli.common import (
     live_from_args,
     parse_bus,
     parse_bus_options,
+    seconds,
 )
 from sea_hil.cli.terminal import StatusLine
 from sea_hil.config.loading import load_scenario
 from sea_hil.control.controller import resolve_held
-from sea_hil.errors import ConfigError, RigError
+from sea_hil.errors import RigError
 from sea_hil.host.bus import BusSpec
 from sea_hil.host.signals import stop_on_signals
 from sea_hil.log.writer import McapLogger
@@ -55,7 +55,7 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
                         "(default: rig.yaml's bus section)")
     parser.add_argument("--lockstep", action="store_true",
                         help="advance the plant exactly one control period per valid Sync")
-    parser.add_argument("--duration", type=float, default=None, metavar="S",
+    parser.add_argument("--duration", type=seconds, default=None, metavar="S",
                         help="stop after S seconds of wall-clock time (default: until Ctrl-C / SIGTERM)")
     parser.add_argument("--quiet", action="store_true", help="no status line, events only")
     add_live_args(parser)
@@ -85,8 +85,6 @@ def run(args: argparse.Namespace) -> int:
                 + "".join(f" --bus-option {o}" for o in args.bus_options) + "`")
     else:
         spec = BusSpec(bus_config.interface, bus_config.channel, parse_bus_options(args.bus_options))
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0.0):
-        raise ConfigError("--duration", str(args.duration), "must be a finite number of seconds > 0")
     line = StatusLine(sys.stdout)
 
     live_settings = live_from_args(args)

@@ -29,15 +29,38 @@ _SECTIONS: dict[str, type] = {
 }
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses a key given twice in one mapping (YAML keeps the last)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    "while constructing a mapping", node.start_mark,
+                    f"found the key {key!r} twice", key_node.start_mark)
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
 def read_yaml(path: Path) -> Any:
-    """Parse a YAML file; syntax errors name the file and the line."""
+    """Parse a YAML file; every problem (missing, a folder, not UTF-8 text, bad syntax, a key
+    given twice) is a :class:`ConfigError` naming the file and, where it has one, the line."""
     try:
         with open(path, encoding="utf-8") as f:
-            return yaml.safe_load(f)
+            return yaml.load(f, Loader=_UniqueKeyLoader)
     except FileNotFoundError:
         raise ConfigError(str(path), "<file>", "file not found") from None
+    except IsADirectoryError:
+        raise ConfigError(str(path), "<file>", "is a folder, not a YAML file") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(str(path), "<file>",
+                          f"not UTF-8 text (byte {exc.start}): not a YAML file") from None
     except yaml.YAMLError as exc:
         raise ConfigError(str(path), "<file>", f"invalid YAML: {exc}") from None
+    except OSError as exc:
+        raise ConfigError(str(path), "<file>", f"cannot be read: {exc.strerror or exc}") from None
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:

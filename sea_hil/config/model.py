@@ -320,6 +320,14 @@ class SupervisorConfig:
                                          doc="momentum residual allowed over the window, plus friction")
     model_check_relative: float = param(unit="-", ge=0.0, le=1.0,
                                         doc="plus this share of the net torque impulse (Kt, B uncertainty)")
+    max_error_frames: int = param(
+        10, ge=0, le=100_000,
+        doc="CAN error frames tolerated within error_frame_window; one more: category 0 (a real bus sees "
+            "the odd error frame); error-passive or bus-off stops at once")
+    error_frame_window: float = param(1.0, unit="s", gt=0.0, le=600.0, doc="window of max_error_frames")
+    max_clock_drift: float = param(
+        0.02, unit="-", gt=0.0, le=0.5,
+        doc="a node's clock (heartbeat Uptime) may run this share off the host's; more: category 0")
     bringup_timeout: float = param(unit="s", gt=0.0, le=60.0, doc="wait for each bring-up step")
     user_stop_category: int = param(ge=0, le=1, doc=(
         "stop category of an operator stop (Ctrl-C, SIGTERM, a script's stop): 0 = torque off at once; "

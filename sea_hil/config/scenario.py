@@ -165,6 +165,14 @@ class FaultKind(enum.Enum):
     SILENT = "silent"  # node sends nothing at all (no feedback, no heartbeat)
     AMPLIFIER_FAULT = "amplifier_fault"  # amplifier latches `fault` (cuts current) once, at `at`
     BABBLE = "babble"  # node floods the bus with `count` frames of ID `frame_id`
+    ERROR_FRAMES = "error_frames"  # `count` CAN error frames spread over [at, at + duration)
+    HEARTBEAT = "heartbeat"  # node's heartbeat reports `state` and/or protocol `version_major`
+    DUPLICATE_NODE = "duplicate_node"  # a second node answers Sync with the same IDs (own counter, data)
+    CLOCK_DRIFT = "clock_drift"  # the rig nodes' clock runs `rate` (fraction) fast from `at` on
+    MOTOR_SIGN_FLIP = "motor_sign_flip"  # motor wired backwards: its torque has the wrong sign
+    TORQUE_CONSTANT = "torque_constant"  # the motor's torque constant is `factor` x the nominal one
+    CURRENT_OFFSET = "current_offset"  # the amplifier's current sensor reads `offset` A too high
+    BROKEN_SPRING = "broken_spring"  # the spring's stiffness drops to `factor` x k
 
 
 class FaultNode(enum.Enum):
@@ -176,6 +184,16 @@ class FaultNode(enum.Enum):
 class EncoderChannel(enum.Enum):
     MOTOR = "motor"
     LOAD = "load"
+
+
+class HeartbeatState(enum.Enum):
+    """A node state a ``heartbeat`` injection reports (names of sea_hil.protocol.NodeState)."""
+
+    UNCHANGED = "unchanged"
+    BOOT = "boot"
+    PREOP = "preop"
+    OPERATIONAL = "operational"
+    FAULT = "fault"
 
 
 class AmplifierFaultCause(enum.Enum):
@@ -203,6 +221,12 @@ class FaultSpec:
     fault: AmplifierFaultCause = param(AmplifierFaultCause.INTERNAL, doc="amplifier_fault cause")
     count: int = param(100, ge=1, le=10_000, doc="babble: number of frames (bounded)")
     frame_id: int = param(0, ge=0, le=0x7FF, doc="babble: 11-bit ID (0 = highest priority)")
+    state: HeartbeatState = param(HeartbeatState.UNCHANGED, doc="heartbeat: the NodeState it reports")
+    version_major: int = param(-1, ge=-1, le=255, doc="heartbeat: the VersionMajor to report (-1: unchanged)")
+    rate: float = param(0.0, unit="-", ge=-0.5, le=0.5, doc="clock_drift: 0.01 = the rig's clock 1 % fast")
+    factor: float = param(1.0, unit="-", ge=-10.0, le=10.0,
+                          doc="torque_constant: Kt x factor; broken_spring: k x factor (> 0)")
+    offset: float = param(0.0, unit="A", ge=-10.0, le=10.0, doc="current_offset: sensor error")
 
     @property
     def end(self) -> float:
@@ -220,6 +244,13 @@ class FaultSpec:
             raise ConfigError(source, key, f"{self.kind.value} needs node: encoder, got {self.node.value}")
         if self.kind is FaultKind.AMPLIFIER_FAULT and self.node is not FaultNode.AMPLIFIER:
             raise ConfigError(source, key, f"amplifier_fault needs node: amplifier, got {self.node.value}")
+        if self.kind is FaultKind.BROKEN_SPRING and not 0.0 < self.factor < 1.0:
+            raise ConfigError(source, f"{prefix}.factor" if prefix else "factor",
+                              f"broken_spring needs 0 < factor < 1 (k x factor), got {self.factor}")
+        if self.kind is FaultKind.HEARTBEAT and self.state is HeartbeatState.UNCHANGED \
+                and self.version_major < 0:
+            raise ConfigError(source, f"{prefix}.state" if prefix else "state",
+                              "heartbeat needs a state or a version_major to report")
         if self.kind is FaultKind.DELAY and self.delay <= 0.0:
             raise ConfigError(source, f"{prefix}.delay" if prefix else "delay",
                               "delay kind needs delay > 0 s")

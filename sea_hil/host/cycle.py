@@ -28,8 +28,12 @@ class Health:
 
     heartbeat_node: str = ""  # the watched node heard from longest ago
     heartbeat_age: float = 0.0
+    node_problem: str = ""  # a heartbeat reported BOOT, FAULT or a new protocol version
+    duplicate_node: str = ""  # a second node answers with a rig node's frame ID
     emergency: str = ""
     bus_error: str = ""
+    error_frames: int = 0  # CAN error frames received since the last cycle
+    bus_passive: bool = False  # the host's CAN controller is error-passive
     stalled: bool = False
 
 
@@ -97,6 +101,9 @@ class ControlCycle:
             q=self.scale.q(load), theta=self.scale.theta(motor), tau=output.tau,
             tau_m_applied=output.tau_m_applied,
             heartbeat_age=health.heartbeat_age, heartbeat_node=health.heartbeat_node,
+            node_problem=health.node_problem, duplicate_node=health.duplicate_node,
+            error_frames=health.error_frames,
+            bus_passive=health.bus_passive,
             amp_fault=st is not None and st.state is AmpState.FAULT,
             amp_enabled=st is None or st.state is AmpState.ENABLED,
             amp_status_ok=st is not None,

@@ -26,6 +26,7 @@ import can
 from sea_hil.config.model import Config
 from sea_hil.control.controller import ControlOutput
 from sea_hil.control.reference import Reference
+from sea_hil.errors import BringupError
 from sea_hil.host.bringup import BringUp
 from sea_hil.host.clock import Clock, RealtimeSettings
 from sea_hil.host.cycle import ControlCycle, Health
@@ -63,7 +64,7 @@ class Driver:
         self.realtime = realtime
         self.period = config.rig.period
         self.codec = Codec(axis=config.rig.bus.axis)
-        self.nodes = NodeMonitor(clock.now)
+        self.nodes = NodeMonitor(clock.now, config.supervisor.max_clock_drift)
         self.link = RigLink(bus, self.codec, clock, self.period, logger=logger, channel=channel,
                             on_received=self.nodes.update)
         # the watched nodes' heartbeat period sets the supervisor's heartbeat timeout
@@ -76,6 +77,7 @@ class Driver:
         #: called with every cycle's output on the control thread (keep it cheap: no I/O)
         self.on_output: Callable[[ControlOutput], None] | None = None
         self._bus_passive = False
+        self._error_frames_seen = 0  # link.error_frames already handed to the supervisor
         self._stats: RunStats | None = None
 
     # ------------------------------------------------------------------ bring-up
@@ -90,8 +92,15 @@ class Driver:
         # collection (~15-30 ms) between enabling and the first cycle is longer than the
         # amplifier's command timeout (20 ms), which would then fault before cycle 1.
         prepare = self._prepare_realtime if self.realtime is not None else None
-        BringUp(self.config, self.link, self.nodes, self.cycle, self.clock, self._event, prepare).run()
+        try:
+            BringUp(self.config, self.link, self.nodes, self.cycle, self.clock, self._event, prepare).run()
+        except BringupError as exc:  # the log ends with the supervisor SAFE and why
+            self.supervisor.bringup_failed(self._since_bringup(), f"bring-up failed: {exc}")
+            self._log_supervisor(True)
+            raise
         self.link.host_state = NodeState.OPERATIONAL
+        self.nodes.running = True  # from now on a heartbeat's BOOT, FAULT or new version ends the run
+        self._error_frames_seen = self.link.error_frames  # bring-up's error frames are not the run's
         self._event("INFO", self.supervisor.bringup_complete(self._since_bringup()).text)
         self._log_supervisor(True)
 
@@ -202,8 +211,12 @@ class Driver:
 
     def _health(self) -> Health:
         node, age = self.nodes.oldest_heartbeat(since=self.link.t0)
-        return Health(heartbeat_node=node, heartbeat_age=age, emergency=self.nodes.emergency,
-                      bus_error=self.link.bus_error,
+        error_frames = self.link.error_frames - self._error_frames_seen
+        self._error_frames_seen += error_frames
+        return Health(heartbeat_node=node, heartbeat_age=age,
+                      node_problem=self.nodes.problem, duplicate_node=self.link.duplicate,
+                      emergency=self.nodes.emergency, bus_error=self.link.bus_error,
+                      error_frames=error_frames, bus_passive=self._bus_passive,
                       stalled=self.stall is not None and self.stall.tripped.is_set())
 
     def _stop(self, reason: Reason, text: str, at_once: bool = False) -> Decision:
@@ -236,13 +249,13 @@ class Driver:
         return summary
 
     def _check_bus_state(self) -> None:
-        """Error-passive is logged; bus-off (ERROR) is a bus error (where the interface reports it)."""
+        """Bus-off (ERROR) is a bus error, error-passive too (where the interface reports them):
+        the supervisor stops at category 0 on either."""
         error, passive = self.link.bus_state_problem()
         if error:
             self.link.bus_error = error
         elif passive and not self._bus_passive:
             self._bus_passive = True
-            self._event("WARNING", "CAN controller is error-passive (many bus errors)")
 
     def _observe_after_stop(self, t_next: float, hurry: threading.Event | None = None) -> None:
         """Keep the cycle going with torque off for ``post_stop_observation`` s (frames logged)."""

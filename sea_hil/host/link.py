@@ -8,7 +8,11 @@ Every frame goes through here, so every frame is logged exactly once, with its E
   as a disable.
 * receiving (:meth:`RigLink.receive`): length, CRC and alive counter (the protocol
   :class:`~sea_hil.protocol.codec.Endpoint`); a valid, fresh frame is handed to the node monitor,
-  a rejected one is counted by reason;
+  which may still find it stale (a heartbeat whose uptime does not advance); a rejected one is
+  counted by reason; a CAN error frame is counted (``error_frames``; the supervisor trips on
+  their rate); replies to Sync with a good CRC are counted per frame ID and Sync: two or more in
+  :data:`DUPLICATE_CYCLES` consecutive cycles mean a second node answers with that ID
+  (``duplicate``);
 * one Sync exchange (:meth:`RigLink.exchange`): Sync(k), then EncoderFeedback(k) and
   AmpStatus(k) -- a reply counts only with the SyncEcho of this Sync -- until a deadline.  The
   control cycle, bring-up and the observation after a stop all use it.
@@ -37,11 +41,21 @@ from sea_hil.protocol.frames import (
     Payload,
     Received,
     Rejected,
+    RejectReason,
     Sync,
 )
 
 #: frames handled after a receive deadline (already queued when it passed), at most
 MAX_LATE_FRAMES = 64
+#: the verdict of a frame that passed the E2E checks but repeats old contents (a replayed heartbeat)
+STALE = "stale"
+#: s a late receive waits on a bus that filters in software: python-can's ``recv(timeout=0)``
+#: returns None for a filtered frame even with wanted frames queued behind it
+LATE_WAIT = 1e-4
+#: consecutive Sync cycles with two or more replies of one frame ID: a second node answers with it
+DUPLICATE_CYCLES = 2
+#: rejections that still prove a node sent the frame (its CRC was good)
+_SENT_BY_A_NODE = (RejectReason.REPEATED_COUNTER, RejectReason.WRONG_SEQUENCE)
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,23 +74,29 @@ class Exchange:
 class RigLink:
     """Send and receive protocol frames on one axis; see the module docstring.
 
-    ``on_received`` gets every valid, fresh frame (the node monitor); ``period`` (s) bounds a
-    send.
+    ``on_received`` gets every valid, fresh frame (the node monitor) and says whether it is
+    fresh by its contents too (False: stale, dropped); ``period`` (s) bounds a send.
     """
 
     def __init__(self, bus: can.BusABC, codec: Codec, clock: Clock, period: float, *,
                  logger: Logger | None = None, channel: str = "",
-                 on_received: Callable[[Received], None] | None = None) -> None:
+                 on_received: Callable[[Received], bool] | None = None) -> None:
         self.bus = bus
         self.codec = codec
         self.clock = clock
         self.period = period
         self.logger = logger
         self.channel = channel
-        self.on_received = on_received or (lambda r: None)
+        self.on_received = on_received or (lambda r: True)
         self.endpoint = Endpoint(codec)
         self.rejected_frames: dict[str, int] = {}
         self.bus_error = ""
+        self.error_frames = 0  # CAN error frames received so far
+        #: "" or which frame ID a second node answers with (DUPLICATE_CYCLES cycles in a row)
+        self.duplicate = ""
+        self._reply_ids = {codec.frame_id(n): n for n in ("EncoderFeedback", "AmpStatus")}
+        self._replies = dict.fromkeys(self._reply_ids, 0)  # this cycle's replies per frame ID
+        self._duplicate_streak = 0
         self.cycle = 0  # counter of the last Sync sent
         self._echo = -1  # SyncEcho a reply must carry to answer the current Sync
         self._send_lock = threading.Lock()
@@ -87,6 +107,7 @@ class RigLink:
         self.host_state = NodeState.BOOT
         #: clock time bring-up started: the heartbeat's uptime counts from here
         self.t0 = clock.now()
+        self._late_wait = 0.0 if getattr(bus, "filters_each_frame", False) else LATE_WAIT
         self._set_filters()
 
     # -- sending
@@ -157,20 +178,26 @@ class RigLink:
     def handle(self, msg: can.Message) -> Received | None:
         """Check one received frame and log it; return it if valid and fresh."""
         if msg.is_error_frame:
-            self.bus_error = "error frame received"
+            self.error_frames += 1
         result = self.endpoint.receive(msg)
+        frame_id = msg.arbitration_id
+        if frame_id in self._replies and (
+                not isinstance(result, Rejected) or result.reason in _SENT_BY_A_NODE):
+            self._replies[frame_id] += 1
         if isinstance(result, Rejected):
             key = result.reason.value
-            self.rejected_frames[key] = self.rejected_frames.get(key, 0) + 1
+        elif not self.on_received(result):
+            key = STALE
+        else:
             if self.logger is not None:
-                self.logger.log_frame("rx", msg, self.clock.wall_ns(), channel=self.channel, e2e=key)
-            return None
+                verdict = self.endpoint.last_verdict
+                self.logger.log_frame("rx", msg, self.clock.wall_ns(), channel=self.channel,
+                                      e2e=verdict.value if verdict else "ok")
+            return result
+        self.rejected_frames[key] = self.rejected_frames.get(key, 0) + 1
         if self.logger is not None:
-            verdict = self.endpoint.last_verdict
-            self.logger.log_frame("rx", msg, self.clock.wall_ns(), channel=self.channel,
-                                  e2e=verdict.value if verdict else "ok")
-        self.on_received(result)
-        return result
+            self.logger.log_frame("rx", msg, self.clock.wall_ns(), channel=self.channel, e2e=key)
+        return None
 
     def receive_until(self, until: float, want: Callable[[Received], bool] | None = None) -> Received | None:
         """Handle frames until clock time ``until``, or until ``want`` accepts one (returned).
@@ -185,7 +212,7 @@ class RigLink:
                 late += 1
                 if late > MAX_LATE_FRAMES:
                     return None
-            msg = self.bus.recv(timeout=max(remaining, 0.0))
+            msg = self.bus.recv(timeout=remaining if remaining > 0 else self._late_wait)
             if msg is None:
                 return None
             got = self.handle(msg)
@@ -213,6 +240,7 @@ class RigLink:
 
         ``arrival`` is measured from ``since`` (the cycle's scheduled start), in s.
         """
+        self._count_replies()
         self.cycle += 1
         self._echo = self.codec.sync_echo(self.cycle)
         self.send(Sync(self.cycle))
@@ -231,6 +259,17 @@ class RigLink:
             elif isinstance(r.payload, AmpStatus):
                 status = r.payload
         return Exchange(self.cycle, t_sync, feedback, status, arrival, round_trip)
+
+    def _count_replies(self) -> None:
+        """Close the last cycle's reply count (before the next Sync): a duplicate node?"""
+        most, frame_id = max((n, i) for i, n in self._replies.items())
+        self._duplicate_streak = self._duplicate_streak + 1 if most >= 2 else 0
+        if self._duplicate_streak >= DUPLICATE_CYCLES and not self.duplicate:
+            name = self._reply_ids[frame_id]
+            self.duplicate = (f"two nodes answer with {name} (frame ID 0x{frame_id:03X}): {most} replies "
+                              f"to one Sync, {self._duplicate_streak} cycles in a row")
+        for i in self._replies:
+            self._replies[i] = 0
 
     # -- the bus itself
 

@@ -10,7 +10,8 @@ wrapping a bus, ``can/thread_safe_bus.py``) so that the host code is the same as
   (whose hooks pump the rig) in small steps until a frame arrives or the timeout has passed in
   simulated time;
 * filters (``set_filters``) are applied here, frame by frame: every pending frame is looked at,
-  so frames the host does not want never hide the ones it does.
+  so frames the host does not want never hide the ones it does; error frames always pass (as
+  SocketCAN delivers them apart from the ID filters).
 
 The wrapped bus must be a bus whose ``recv(timeout=0)`` returns each pending frame (python-can's
 ``virtual`` interface).
@@ -28,6 +29,9 @@ from sea_hil.host.clock import LockstepClock
 
 class LockstepBus(can.BusABC):
     """A host bus in simulated time; see the module docstring."""
+
+    #: ``recv(timeout=0)`` skips filtered frames to the next pending one (RigLink relies on it)
+    filters_each_frame = True
 
     def __init__(self, inner: can.BusABC, clock: LockstepClock, pump: Callable[[], object],
                  step: float) -> None:
@@ -50,7 +54,7 @@ class LockstepBus(can.BusABC):
         while True:
             msg = self.inner.recv(timeout=0.0)
             if msg is not None:
-                if self._matches_filters(msg):
+                if msg.is_error_frame or self._matches_filters(msg):  # error frames pass, as on SocketCAN
                     return msg
                 continue  # not for this host: look at the next pending frame
             now = self.clock.now()

@@ -21,7 +21,9 @@ topic, and the counts go into the log's ``sea-hil.log_stats`` metadata at close)
 ``backpressure`` (lockstep) asks to wait; the file is ``<name>.mcap.part`` until a clean close
 renames it.  If the host process dies (even kill -9), the child sees its stdin close, writes what
 it already received and finishes the file, so the log ends where the host stopped (the items
-queued in the host, at most ``ship_interval`` of them, are lost with it).
+queued in the host are lost with it: at most ``ship_interval`` of wall time of them in real time,
+at most :data:`SHIP_LOG_INTERVAL_NS` of log time in lockstep, which ships from the control
+thread when a batch is full or that much log time has passed).
 """
 
 from __future__ import annotations
@@ -48,6 +50,9 @@ _STOP = -1  # item kind: (STOP, drops by topic) ends the child
 _NICENESS = 10  # lower scheduling priority of the writer process
 _HEADER = struct.Struct("<I")  # length prefix of every pickled message on the pipes
 BATCH = 4096  # items per batch at most
+#: lockstep: ship at least every this much log time (ns), so a host killed with kill -9 loses at
+#: most this much simulated time besides the child's flush interval (a full batch can hold ~2 s)
+SHIP_LOG_INTERVAL_NS = 200_000_000
 PIPE_SIZE = 1 << 20  # bytes of the pipe to the writer process (where the system allows)
 
 
@@ -141,6 +146,7 @@ class ProcessMcapLogger:
         self.written = 0
         self.flushed = 0
         self._queue: collections.deque[tuple[Any, ...]] = collections.deque()
+        self._ship_at: int | None = None  # lockstep: log time (ns) by which the queue is shipped
         self._drop_lock = threading.Lock()
         self._drops: dict[str, int] = {}
         self._ship_stop = threading.Event()
@@ -156,8 +162,12 @@ class ProcessMcapLogger:
         if self.backpressure:  # lockstep: no deadline to miss, the caller ships (and may wait)
             queue = self._queue
             queue.append(item)
-            if len(queue) >= BATCH and self._ship_error is None:
+            log_time = item[2]
+            if self._ship_at is None:
+                self._ship_at = log_time + SHIP_LOG_INTERVAL_NS
+            if (len(queue) >= BATCH or log_time >= self._ship_at) and self._ship_error is None:
                 self._ship_queued()
+                self._ship_at = log_time + SHIP_LOG_INTERVAL_NS
             return True
         if len(self._queue) >= self.queue_size:
             with self._drop_lock:

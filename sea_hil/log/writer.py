@@ -152,6 +152,26 @@ class LogSettings:
             raise ValueError(f"flush_interval must be > 0 s, got {self.flush_interval}")
 
 
+def rename_no_overwrite(src: Path, dst: Path) -> None:
+    """Rename ``src`` to ``dst`` unless ``dst`` exists (:class:`LogError`; ``src`` stays).
+
+    A hard link then an unlink: atomic, and it fails instead of replacing a file that appeared
+    meanwhile (``os.replace`` would overwrite it).  Where hard links are not supported, a check
+    and ``os.rename``.
+    """
+    try:
+        os.link(src, dst)
+    except FileExistsError:
+        raise LogError(f"{dst}: appeared while this log was written; nothing overwrites a log, so this "
+                       f"one stays as {src}") from None
+    except OSError:  # no hard links on this file system
+        if dst.exists():
+            raise LogError(f"{dst}: exists; nothing overwrites a log, so this one stays as {src}") from None
+        os.rename(src, dst)
+        return
+    os.unlink(src)
+
+
 class _McapFile:
     """The file side of a :class:`RecordWriter`: ``<name>.mcap.part``, chunks, summary, rename.
 
@@ -165,7 +185,15 @@ class _McapFile:
 
         self.path = path
         self.part_path = part_path(path)
-        self._file = open(self.part_path, "wb")  # noqa: SIM115 -- closed by finish()/abort()
+        if path.exists():
+            raise LogError(f"{path}: a log of that name exists; nothing overwrites a log (choose another)")
+        try:
+            self._file = open(self.part_path, "xb")  # noqa: SIM115 -- closed by finish()/abort()
+        except FileExistsError:
+            raise LogError(f"{self.part_path}: exists (another run is writing it, or crashed: "
+                           "'sea-hil recover' it); nothing overwrites a log") from None
+        except IsADirectoryError:
+            raise LogError(f"{self.part_path}: is a folder") from None
         self._writer = Writer(self._file, chunk_size=settings.chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library=f"sea-hil {__version__}")
         self._schemas: dict[str, int] = {}
@@ -204,7 +232,7 @@ class _McapFile:
         self._file.flush()
         os.fsync(self._file.fileno())
         self._file.close()
-        os.replace(self.part_path, self.path)
+        rename_no_overwrite(self.part_path, self.path)
 
     def abort(self) -> None:
         """After a writer failure: keep what is on disk for ``sea-hil recover``."""

@@ -85,12 +85,18 @@ class CounterSource:
 
     def __init__(self) -> None:
         self._next: dict[str, int] = {}
+        self._start = 0
         self._lock = threading.Lock()
+
+    def start_at(self, value: int) -> None:
+        """Every message's first counter is ``value`` (mod 16) instead of 0."""
+        with self._lock:
+            self._start = value % COUNTER_MODULO
 
     def next(self, name: str) -> int:
         """The counter for the next frame of DBC message ``name``."""
         with self._lock:
-            value = self._next.get(name, 0)
+            value = self._next.get(name, self._start)
             self._next[name] = (value + 1) % COUNTER_MODULO
         return value
 

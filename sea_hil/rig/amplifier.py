@@ -34,7 +34,11 @@ injection window has ended); Ack ACCEPTED when none is left (state DISABLED: the
 command enables), CAUSE_ACTIVE otherwise (state stays FAULT). A rejected AmpCommand (bad CRC,
 repeated or out-of-sequence counter, undecodable) is counted in ``AmpStatus.RejectedCommands``
 (mod 256) and does NOT feed the command watchdog; a rejected Configure or FaultReset gets Ack
-BAD_E2E (AckedCounter = the frame's counter nibble).
+BAD_E2E (AckedCounter = the frame's counter nibble). An AmpCommand with Enable=1 must also be
+fresh for the current cycle: the SyncEcho of the latest valid Sync, the first such command of
+that Sync (:meth:`Amplifier.command`); a stale one is rejected and counted the same way, so a
+frame recorded earlier and re-sent (which can pass the 4-bit alive counter) never turns torque
+back on.
 """
 
 from __future__ import annotations
@@ -147,6 +151,8 @@ class Amplifier:
         self.current_limit = config.current_limit  # A
         self.host_heartbeat_timeout = config.host_heartbeat_timeout  # s
         self.setpoint = 0.0  # A, last valid command (ZOH)
+        self._sync_echo: int | None = None  # SyncEcho of the latest valid Sync (None before one)
+        self._enabled_this_sync = False  # an Enable=1 command was accepted for that Sync
         self._last_command: float | None = None  # clock of the last valid AmpCommand, s
         self._last_host_heartbeat: float | None = None  # clock of the last valid HeartbeatHost, s
         self._injected: dict[AmpFault, FaultSpec] = {}  # latched by injection: the cause's window
@@ -171,9 +177,26 @@ class Amplifier:
 
     # ------------------------------------------------------------------ inputs
 
+    def sync(self, sync_echo: int) -> None:
+        """A valid Sync: the cycle whose SyncEcho an Enable=1 AmpCommand must carry from now on."""
+        self._sync_echo = sync_echo
+        self._enabled_this_sync = False
+
     def command(self, cmd: AmpCommand, now: float) -> Reaction:
-        """A valid, fresh AmpCommand at ``now`` (s): feeds the watchdog, enables, disables, sets."""
+        """An E2E-valid AmpCommand at ``now`` (s): feeds the watchdog, enables, disables, sets.
+
+        Freshness (PROTOCOL.md section 4): Enable=1 is accepted only with the SyncEcho of the
+        latest valid Sync, and only once per Sync; any other Enable=1 command is stale (a
+        replayed or late frame) and rejected like a corrupt one: counted in RejectedCommands, no
+        watchdog feed, no effect. Enable=0 is always accepted (it fails towards torque off).
+        """
         out = Reaction()
+        if cmd.enable and (cmd.sync_echo != self._sync_echo or self._enabled_this_sync):
+            self.rejected_commands += 1
+            why = "a second enable for" if cmd.sync_echo == self._sync_echo else "not the SyncEcho of"
+            out.event("warning", f"amplifier: AmpCommand rejected (stale): SyncEcho {cmd.sync_echo} is "
+                                 f"{why} the latest Sync ({self._sync_echo})")
+            return out
         self._last_command = now
         if self.state is AmpState.FAULT:
             return out
@@ -183,6 +206,7 @@ class Amplifier:
             self.state = AmpState.DISABLED
             self._power_off(out)
             return out
+        self._enabled_this_sync = True
         if self.state is AmpState.DISABLED:
             self.state = AmpState.ENABLED
             out.event("info", "amplifier: enabled by host")
@@ -268,6 +292,15 @@ class Amplifier:
         if abs(current) > self.current_limit + _OVERCURRENT_MARGIN:
             self._latch(AmpFault.OVERCURRENT, f"|i| = {abs(current):.3f} A", out)
         return out
+
+    def next_deadline(self) -> float:
+        """Clock time (s) at which a watchdog would expire next without new frames (inf: none armed)."""
+        deadline = float("inf")
+        if self.state is AmpState.ENABLED and self._last_command is not None:
+            deadline = self._last_command + self.command_timeout
+        if self._last_host_heartbeat is not None:
+            deadline = min(deadline, self._last_host_heartbeat + self.host_heartbeat_timeout)
+        return deadline
 
     def inject(self, spec: FaultSpec) -> Reaction:
         """Latch an injected ``amplifier_fault``; its cause lasts for the spec's window (plant time)."""

@@ -10,7 +10,11 @@ Who applies the kinds: the amplifier latches ``amplifier_fault`` (``on_amplifier
 encoder board applies ``encoder_jump`` / ``encoder_stuck`` (:meth:`FaultInjector.encoder_offsets`,
 :meth:`FaultInjector.stuck_encoders`), :class:`~sea_hil.rig.faulty_bus.FaultyBus` the
 transmit-side kinds (:meth:`FaultInjector.active`, :meth:`FaultInjector.bus_free_at`); the
-injector itself generates the babble: ``count`` frames (payload 0xFF...) at the bus's frame rate.
+injector itself generates the babble: ``count`` frames (payload 0xFF...) at the bus's frame rate,
+and ``error_frames``: ``count`` CAN error frames spread evenly over the injection's window (all at
+once without one). The virtual rig applies the physical kinds (``motor_sign_flip``,
+``torque_constant``, ``current_offset``, ``broken_spring``: :meth:`FaultInjector.first_active`),
+``clock_drift``, ``heartbeat`` and ``duplicate_node``.
 """
 
 from __future__ import annotations
@@ -106,6 +110,22 @@ class FaultInjector:
                 self.on_event("info", f"inject end: {spec.kind.value} ({spec.node.value})")
             if inj.active and spec.kind is FaultKind.BABBLE:
                 self._babble(inj, now, transmit)
+            if inj.active and spec.kind is FaultKind.ERROR_FRAMES:
+                self._error_frames(inj, t, now, transmit)
+
+    def _error_frames(self, inj: Injection, t: float, now: float,
+                      transmit: Callable[[can.Message], None]) -> None:
+        """``count`` error frames spread evenly over [at, at + duration) (plant time ``t``)."""
+        spec = inj.spec
+        share = 1.0 if spec.duration <= 0.0 else min(1.0, (t - spec.at) / spec.duration + TOLERANCE)
+        due = min(spec.count, 1 + int(share * (spec.count - 1)))
+        while inj.sent < due:
+            transmit(can.Message(arbitration_id=0, is_error_frame=True, is_extended_id=False, dlc=0,
+                                 timestamp=now))
+            inj.sent += 1
+        if inj.sent >= spec.count:
+            inj.ended = True
+            self.on_event("info", f"inject end: {inj.sent} error frames sent")
 
     def _babble(self, inj: Injection, now: float, transmit: Callable[[can.Message], None]) -> None:
         """Flood at the bus's frame rate until ``count`` frames are out."""
@@ -125,6 +145,13 @@ class FaultInjector:
         """The first active injection of ``kind`` acting on ``node``, or None."""
         for inj in self.injections:
             if inj.active and inj.spec.kind is kind and inj.applies_to(node):
+                return inj
+        return None
+
+    def first_active(self, kind: FaultKind) -> Injection | None:
+        """The first active injection of ``kind``, whichever node it names (the physical kinds)."""
+        for inj in self.injections:
+            if inj.active and inj.spec.kind is kind:
                 return inj
         return None
 
@@ -167,4 +194,23 @@ def describe(spec: FaultSpec) -> str:
         return f"amplifier fault {spec.fault.value}"
     if k is FaultKind.BABBLE:
         return f"{spec.node.value} babbles {spec.count} frames of ID 0x{spec.frame_id:03X}"
+    if k is FaultKind.ERROR_FRAMES:
+        return f"{spec.count} CAN error frames over {spec.duration:g} s"
+    if k is FaultKind.HEARTBEAT:
+        what = [f"state {spec.state.value}"] if spec.state.value != "unchanged" else []
+        if spec.version_major >= 0:
+            what.append(f"protocol version {spec.version_major}")
+        return f"{spec.node.value} heartbeat reports {' and '.join(what)}, {until}"
+    if k is FaultKind.DUPLICATE_NODE:
+        return f"a second {spec.node.value} node answers with the same frame IDs, {until}"
+    if k is FaultKind.CLOCK_DRIFT:
+        return f"the rig's clock runs {spec.rate * 100:+.2f} % fast, {until}"
+    if k is FaultKind.MOTOR_SIGN_FLIP:
+        return f"motor wired backwards (torque sign flipped), {until}"
+    if k is FaultKind.TORQUE_CONSTANT:
+        return f"motor torque constant x {spec.factor:g}, {until}"
+    if k is FaultKind.CURRENT_OFFSET:
+        return f"current sensor reads {spec.offset:+g} A off, {until}"
+    if k is FaultKind.BROKEN_SPRING:
+        return f"spring broken: stiffness x {spec.factor:g}, {until}"
     return f"{k.value} {spec.node.value}, {until}"

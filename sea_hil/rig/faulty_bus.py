@@ -12,7 +12,9 @@ For the node that sends (:meth:`FaultyBus.send`), in this order:
   waits until the flood ends (late, not lost), as on a real bus.
 
 Held frames go out, in the order they were held, from :meth:`FaultyBus.flush`. A failed
-``bus.send`` is reported as an event, never raised.
+``bus.send`` is reported as an event, never raised. :meth:`FaultyBus.send_duplicate` is the
+``duplicate_node`` injection's second node: same frame IDs, its own alive counters (started half
+a cycle of the counter away), no other faults.
 """
 
 from __future__ import annotations
@@ -29,6 +31,9 @@ from sea_hil.protocol.frames import Node, Payload, dbc_name
 from sea_hil.rig.faults import FaultInjector
 from sea_hil.rig.timing import TOLERANCE
 
+#: where a duplicate node's alive counters start (the real node's start at 0)
+DUPLICATE_COUNTER_START = 8
+
 
 class FaultyBus:
     """Sending side of the rig's nodes on ``bus``, with the faults ``injector`` has in force.
@@ -44,6 +49,9 @@ class FaultyBus:
         self.clock = clock
         self.on_event = on_event
         self._counters = {Node.ENCODER: CounterSource(), Node.AMPLIFIER: CounterSource()}
+        self._duplicate_counters = {Node.ENCODER: CounterSource(), Node.AMPLIFIER: CounterSource()}
+        for source in self._duplicate_counters.values():
+            source.start_at(DUPLICATE_COUNTER_START)
         self._last_counter: dict[tuple[Node, str], int] = {}
         self._held: collections.deque[tuple[float, can.Message]] = collections.deque()  # (due, frame)
 
@@ -76,6 +84,16 @@ class FaultyBus:
             self._held.append((free, msg))
             return
         self.transmit(msg)
+
+    def send_duplicate(self, node: Node, payload: Payload) -> None:
+        """``payload`` from a second node that answers as ``node`` (same IDs, its own counters)."""
+        name = dbc_name(payload)
+        self.transmit(self.codec.encode(payload, self._duplicate_counters[node].next(name), self.clock()))
+
+    @property
+    def next_held(self) -> float:
+        """Clock time (s) the oldest held frame is due (inf: none held)."""
+        return self._held[0][0] if self._held else float("inf")
 
     def flush(self, now: float) -> None:
         """Send the held frames that are due at clock ``now`` (s), oldest first."""

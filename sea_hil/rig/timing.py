@@ -34,6 +34,11 @@ class HeartbeatTimer:
             self._next = now + self.period
         return True
 
+    @property
+    def next_due(self) -> float:
+        """Clock time of the next heartbeat, s (-inf before the first)."""
+        return -float("inf") if self._next is None else self._next
+
     def uptime(self, now: float) -> float:
         """Time since power-on at ``now``, s (0 before it)."""
         return now - (now if self.boot is None else self.boot)

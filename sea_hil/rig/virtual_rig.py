@@ -14,7 +14,8 @@ Receiving. Every host frame is checked for length, E2E CRC and alive counter (``
 max counter advance 3). Only a valid, fresh frame is acted on; a rejected one is handed to the
 amplifier, which counts a rejected AmpCommand in ``AmpStatus.RejectedCommands`` (it does NOT feed
 the command watchdog) and answers a rejected Configure or FaultReset with Ack BAD_E2E.
-``AmpCommand.SyncEcho`` is not checked. Frames of other nodes are ignored.
+An ``AmpCommand`` with Enable=1 must carry the SyncEcho of the latest valid Sync (once per Sync;
+:meth:`Amplifier.command`). Frames of other nodes are ignored.
 
 Scenario time. The scenario -- the world acting on the load, the plant from its initial state,
 the fault schedule -- starts (t = 0) at the first valid Sync of a host; until then the plant
@@ -42,7 +43,15 @@ before each frame is handled, so commands take effect when they arrive.
 
 Fault injection (:class:`sea_hil.config.scenario.FaultSpec`, from the scenario's schedule in plant time
 or from :meth:`inject`): see ``docs/scenarios.md`` and :mod:`.faults`. Every start/end of an
-injection and every firmware event is reported through ``on_event(t, level, text)``.
+injection and every firmware event is reported through ``on_event(t, level, text)``. The physical
+kinds act here: ``motor_sign_flip`` and ``torque_constant`` integrate a plant whose torque
+constant is -1 or ``factor`` times the rig's, ``broken_spring`` one whose stiffness is ``factor``
+times it (the ground truth's tau uses that spring); ``current_offset`` makes the amplifier's
+current loop settle at the setpoint minus the offset (its sensor reads ``offset`` A high, and
+AmpStatus reports what the sensor reads); ``clock_drift`` runs the nodes' firmware clock (heartbeat
+schedule and Uptime, the amplifier's watchdogs) ``rate`` fast; ``heartbeat`` overrides a node's
+reported state or version; ``duplicate_node`` adds a second node answering each Sync with the
+same frame ID (a rig at rest: counts 0, or a DISABLED amplifier) and its own alive counters.
 """
 
 from __future__ import annotations
@@ -56,14 +65,16 @@ from collections.abc import Callable
 import can
 
 from sea_hil.config.model import Config
-from sea_hil.config.scenario import FaultSpec, Scenario
+from sea_hil.config.scenario import FaultKind, FaultSpec, HeartbeatState, Scenario
 from sea_hil.protocol.codec import Codec, Endpoint
 from sea_hil.protocol.e2e import COUNTER_SIGNAL
 from sea_hil.protocol.frames import (
     AmpCommand,
     AmpFault,
     AmpState,
+    AmpStatus,
     Configure,
+    EncoderFeedback,
     FaultReset,
     Heartbeat,
     Node,
@@ -78,6 +89,13 @@ from sea_hil.rig.faulty_bus import FaultyBus
 from sea_hil.rig.plant import EncoderModel, Plant, PlantState, Truth
 from sea_hil.rig.timing import HeartbeatTimer
 from sea_hil.rig.world import World
+
+#: s, longest idle wait of the real-time firmware thread (injection starts are in plant time)
+MAX_IDLE = 0.005
+#: s, idle wait while a babble floods the bus (at the bus's frame rate)
+BABBLE_IDLE = 0.0005
+#: s past a due time the thread wakes, so the timer comparison is past it
+IDLE_SLACK = 1e-4
 
 
 class VirtualRig:
@@ -97,6 +115,7 @@ class VirtualRig:
         self.lockstep = lockstep
         self.codec = codec or Codec(axis=rig.bus.axis)
         self.plant = Plant(rig, rig.period)
+        self._fault_plants: dict[tuple[float, float], Plant] = {}  # (Kt, k factors) -> plant
         self.on_truth = on_truth
         self.on_event = on_event
         self.dt = rig.period
@@ -215,6 +234,47 @@ class VirtualRig:
         if self.on_event is not None:
             self.on_event(self.t, level, text)
 
+    def _active_plant(self) -> Plant:
+        """The plant the injected physical faults leave (the rig's own when none is active)."""
+        inj = self.injector
+        kt = 1.0
+        if inj.first_active(FaultKind.MOTOR_SIGN_FLIP) is not None:
+            kt = -kt
+        torque = inj.first_active(FaultKind.TORQUE_CONSTANT)
+        if torque is not None:
+            kt *= torque.spec.factor
+        spring = inj.first_active(FaultKind.BROKEN_SPRING)
+        k = spring.spec.factor if spring is not None else 1.0
+        if kt == 1.0 and k == 1.0:
+            return self.plant
+        plant = self._fault_plants.get((kt, k))
+        if plant is None:
+            rig = self.config.rig
+            faulty = dataclasses.replace(rig, plant=dataclasses.replace(
+                rig.plant, spring_stiffness=rig.plant.spring_stiffness * k), amplifier=dataclasses.replace(
+                rig.amplifier, torque_constant=rig.amplifier.torque_constant * kt))
+            plant = self._fault_plants[(kt, k)] = Plant(faulty, self.dt, self.plant.substeps)
+        return plant
+
+    def _sensor_offset(self) -> float:
+        """A, what the amplifier's current sensor reads above the actual current."""
+        inj = self.injector.first_active(FaultKind.CURRENT_OFFSET)
+        return inj.spec.offset if inj is not None else 0.0
+
+    def _drive_current(self) -> float:
+        """The current the power stage drives, A: the setpoint as its sensor sees it."""
+        amp = self.amplifier
+        if amp.state is not AmpState.ENABLED:
+            return 0.0
+        return amp.applied_current - self._sensor_offset()
+
+    def _firmware_time(self, now: float) -> float:
+        """The nodes' own clock at host clock ``now`` (s): ``clock_drift`` makes it run fast."""
+        inj = self.injector.first_active(FaultKind.CLOCK_DRIFT)
+        if inj is None:
+            return now
+        return now + inj.spec.rate * (now - inj.babble_t0)
+
     def _apply(self, reaction: Reaction) -> None:
         """Carry out what the amplifier decided: current off, then its events and frames in order."""
         if reaction.current_off and self.state.current != 0.0:
@@ -245,7 +305,8 @@ class VirtualRig:
         if not self.scenario_running:
             return
         amp = self.amplifier
-        self.state = self.plant.step(self.state, amp.applied_current, self.world, self.t, amp.current_limit)
+        self.state = self._active_plant().step(self.state, self._drive_current(), self.world, self.t,
+                                               amp.current_limit)
         self.t += self.dt
 
     def _advance_realtime(self, now: float) -> None:
@@ -259,8 +320,8 @@ class VirtualRig:
             return
         n = min(n, round(1.0 / h))  # never integrate more than 1 s in one go (stalled thread)
         amp = self.amplifier
-        self.state = self.plant.advance(self.state, amp.applied_current, self.world, self.t, n * h,
-                                        amp.current_limit)
+        self.state = self._active_plant().advance(self.state, self._drive_current(), self.world, self.t,
+                                                  n * h, amp.current_limit)
         self.t += n * h
         self._rt_plant_clock += n * h
         if now - self._rt_plant_clock > 1.0:
@@ -280,15 +341,15 @@ class VirtualRig:
             case Sync() as sync:
                 self._on_sync(sync, now)
             case AmpCommand() as cmd:
-                self._apply(self.amplifier.command(cmd, now))
+                self._apply(self.amplifier.command(cmd, self._firmware_time(now)))
             case Heartbeat(node=Node.HOST):
-                self.amplifier.host_heartbeat(now)
+                self.amplifier.host_heartbeat(self._firmware_time(now))
             case Configure() as c:
                 self._apply(self.amplifier.configure(c, result.counter))
                 if self.amplifier.state is AmpState.DISABLED:  # accepted: a host's bring-up
                     self._armed = True
             case FaultReset():
-                self._apply(self.amplifier.fault_reset(result.counter, now, t=self.t,
+                self._apply(self.amplifier.fault_reset(result.counter, self._firmware_time(now), t=self.t,
                                                        theta_dot=self.state.theta_dot))
             # frames of other nodes are ignored
 
@@ -307,12 +368,15 @@ class VirtualRig:
         self.encoder.on_sync()
         self._housekeeping(now)
         echo = self.codec.sync_echo(sync.cycle)
+        self.amplifier.sync(echo)
         s = self.state
         self.faulty_bus.send(Node.ENCODER, self.encoder.feedback(
             s.theta, s.q, echo, offsets=self.injector.encoder_offsets(),
             stuck=self.injector.stuck_encoders()))
-        self.faulty_bus.send(Node.AMPLIFIER, self.amplifier.status(s.current, echo))
-        self.truth = self.plant.truth(s, self.world, self.t)
+        measured = s.current + self._sensor_offset()
+        self.faulty_bus.send(Node.AMPLIFIER, self.amplifier.status(measured, echo))
+        self._duplicates(echo)
+        self.truth = self._active_plant().truth(s, self.world, self.t)
         if self.on_truth is not None:
             self.on_truth(self.truth)
 
@@ -322,9 +386,24 @@ class VirtualRig:
         """Injections, watchdogs, heartbeats and held frames at clock ``now`` (s)."""
         self.injector.update(self.t, now, self.faulty_bus.transmit)
         s = self.state
-        self._apply(self.amplifier.check(now, theta_dot=s.theta_dot, current=s.current))
-        self._heartbeats(now)
+        fw_now = self._firmware_time(now)
+        self._apply(self.amplifier.check(fw_now, theta_dot=s.theta_dot,
+                                         current=s.current + self._sensor_offset()))
+        self._heartbeats(fw_now)
         self.faulty_bus.flush(now)
+
+    def _duplicates(self, echo: int) -> None:
+        """``duplicate_node``: a second node answers this Sync with the same frame ID."""
+        for node in (Node.ENCODER, Node.AMPLIFIER):
+            if self.injector.active(FaultKind.DUPLICATE_NODE, node) is None:
+                continue
+            if node is Node.ENCODER:
+                self.faulty_bus.send_duplicate(node, EncoderFeedback(sync_echo=echo, motor_counts=0,
+                                                                     load_counts=0))
+            else:
+                self.faulty_bus.send_duplicate(node, AmpStatus(
+                    state=AmpState.DISABLED, current=0.0, faults=AmpFault.NONE, rejected_commands=0,
+                    sync_echo=echo, bus_voltage=self.config.rig.amplifier.supply_voltage))
 
     def _inject_amplifier_fault(self, spec: FaultSpec) -> None:
         self._apply(self.amplifier.inject(spec))
@@ -339,8 +418,15 @@ class VirtualRig:
             enc, amp = self.encoder.node_state, self.amplifier.node_state
         major, minor = self.codec.version
         up = self._heartbeat.uptime(now)
-        self.faulty_bus.send(Node.ENCODER, Heartbeat(Node.ENCODER, enc, major, minor, up))
-        self.faulty_bus.send(Node.AMPLIFIER, Heartbeat(Node.AMPLIFIER, amp, major, minor, up))
+        for node, state in ((Node.ENCODER, enc), (Node.AMPLIFIER, amp)):
+            node_major = major
+            override = self.injector.active(FaultKind.HEARTBEAT, node)
+            if override is not None:
+                if override.spec.state is not HeartbeatState.UNCHANGED:
+                    state = NodeState[override.spec.state.name]
+                if override.spec.version_major >= 0:
+                    node_major = override.spec.version_major
+            self.faulty_bus.send(node, Heartbeat(node, state, node_major, minor, up))
 
     # ------------------------------------------------------------------ real time
 
@@ -354,13 +440,14 @@ class VirtualRig:
                 self.shutdown()
 
     def _serve(self) -> None:
-        # Frames are handled the moment they arrive (the plant is first advanced to "now"); between
-        # frames the thread wakes only for heartbeats and watchdogs, at 1 ms resolution, so an
-        # in-process rig leaves the host's control thread the CPU (and the GIL).
-        poll = 1e-3
+        # Event-driven: a frame is handled the moment it arrives (``recv`` returns then; the plant
+        # is first advanced to "now"), so a Sync is answered without waiting for a poll.  Between
+        # frames the thread sleeps until the next heartbeat, watchdog expiry or held frame is due
+        # (at most MAX_IDLE, for injections starting in plant time), so an in-process rig leaves
+        # the host's control thread the CPU (and the GIL).
         while not self._stop.is_set():
             try:
-                msg = self.bus.recv(timeout=poll)
+                msg = self.bus.recv(timeout=self._idle_timeout(self.clock()))
             except can.CanError as exc:
                 self._event("error", f"bus receive failed: {exc}")
                 self._stop.wait(0.1)
@@ -371,6 +458,16 @@ class VirtualRig:
                 self._handle(msg, self.clock())
                 msg = self.bus.recv(timeout=0)
             self._housekeeping(self.clock())
+
+
+    def _idle_timeout(self, now: float) -> float:
+        """s to wait for a frame before housekeeping is due (heartbeat, watchdog, held frame)."""
+        fw_now = self._firmware_time(now)
+        due = min(self._heartbeat.next_due - fw_now, self.amplifier.next_deadline() - fw_now,
+                  self.faulty_bus.next_held - now)
+        if self.injector.first_active(FaultKind.BABBLE) is not None:
+            due = min(due, BABBLE_IDLE)
+        return min(MAX_IDLE, max(0.0, due + IDLE_SLACK))
 
 
 def configure_ranges(codec: Codec) -> ConfigureRanges:

@@ -16,6 +16,7 @@ timers, never touches the bus or the clock, and is tested on its own.
 
 from __future__ import annotations
 
+import collections
 import enum
 from dataclasses import dataclass
 
@@ -43,12 +44,15 @@ class Reason(enum.IntEnum):
     END_OF_RUN = 3
     USER_STOP = 4
     RESET = 5
+    BRINGUP_FAILED = 6
     FEEDBACK_LOST = 20
     ENCODER_ERROR = 21
     IMPLAUSIBLE_ENCODER_STEP = 22
     IMPLAUSIBLE_TORQUE = 23
     MOMENTUM_MISMATCH = 24
     HEARTBEAT_LOST = 30
+    NODE_STATE = 31
+    DUPLICATE_NODE = 32
     AMPLIFIER_FAULT = 40
     AMPLIFIER_REJECTED_COMMANDS = 41
     AMPLIFIER_NOT_ENABLED = 42
@@ -75,6 +79,8 @@ STOP_CATEGORY: dict[Reason, int] = {
     Reason.IMPLAUSIBLE_TORQUE: 0,
     Reason.MOMENTUM_MISMATCH: 0,
     Reason.HEARTBEAT_LOST: 0,
+    Reason.NODE_STATE: 0,
+    Reason.DUPLICATE_NODE: 0,
     Reason.AMPLIFIER_FAULT: 0,
     Reason.AMPLIFIER_REJECTED_COMMANDS: 0,
     Reason.AMPLIFIER_NOT_ENABLED: 0,
@@ -99,7 +105,11 @@ class Observation:
     positions decoded from it (rad), ``tau`` the spring torque estimate (Nm).
     ``tau_m_applied`` is the mean motor torque over the period just ended (Nm), for the
     momentum check of :mod:`sea_hil.plausibility`.  ``heartbeat_age`` is the longest time since
-    a valid heartbeat over the watched nodes (s), with ``heartbeat_node`` naming it.
+    a valid heartbeat over the watched nodes (s), with ``heartbeat_node`` naming it;
+    ``node_problem`` what a node's heartbeat reported since bring-up that ends a run (BOOT, FAULT,
+    another protocol version, a restart or a drifting clock; "" while none), ``duplicate_node``
+    a second node answering with a rig node's frame ID.  ``error_frames`` counts the CAN error frames
+    received this cycle, ``bus_passive`` says the host's CAN controller is error-passive.
     """
 
     t: float
@@ -111,12 +121,16 @@ class Observation:
     tau_m_applied: float = 0.0
     heartbeat_age: float = 0.0
     heartbeat_node: str = ""
+    node_problem: str = ""
+    duplicate_node: str = ""
     amp_fault: bool = False
     amp_enabled: bool = True
     amp_status_ok: bool = True
     rejected_commands_delta: int = 0
     emergency: str = ""
     bus_error: str = ""
+    error_frames: int = 0
+    bus_passive: bool = False
     overrun: bool = False
     E_p: float = 0.0
     P_act: float = 0.0
@@ -157,6 +171,8 @@ class Supervisor:
         self.stop_duration = sup.category1_duration
         self.user_stop_category = sup.user_stop_category
         self.stop_on_active = sup.stop_active_behaviour
+        self.max_error_frames = sup.max_error_frames
+        self.error_frame_window = sup.error_frame_window
         safety = config.controller.safety
         self.limits_on = safety.modulation is not SafetyMode.OFF and safety.power_max > 0
         self.energy_margin = sup.energy_margin
@@ -182,6 +198,9 @@ class Supervisor:
 
     def _reset_counters(self) -> None:
         self.missed = 0
+        self.status_missed = 0
+        self._error_frames: collections.deque[tuple[float, int]] = collections.deque()
+        self._error_frames_in_window = 0
         self.overruns = 0
         self._violating: set[Reason] = set()  # log-only violations in progress (one notice each)
         self._notice = ""
@@ -215,6 +234,12 @@ class Supervisor:
         """BRINGUP -> RUNNING."""
         self._reset_counters()
         self._go(t, State.RUNNING, Reason.BRINGUP_COMPLETE, "bring-up complete, running")
+        return self._decision(True)
+
+    def bringup_failed(self, t: float, text: str) -> Decision:
+        """BRINGUP -> SAFE: the rig did not come up (the amplifier was never enabled)."""
+        self.stop_category = None
+        self._go(t, State.SAFE, Reason.BRINGUP_FAILED, text)
         return self._decision(True)
 
     def trip(self, t: float, reason: Reason, text: str) -> Decision:
@@ -282,6 +307,12 @@ class Supervisor:
             return Reason.STALL, "control thread stalled; stall watchdog disabled the amplifier"
         if obs.bus_error:
             return Reason.BUS_ERROR, obs.bus_error
+        if obs.bus_passive:
+            return Reason.BUS_ERROR, "CAN controller is error-passive (many bus errors)"
+        if self._count_error_frames(obs.t, obs.error_frames) > self.max_error_frames:
+            return Reason.BUS_ERROR, (
+                f"{self._error_frames_in_window} CAN error frames within {self.error_frame_window:g} s "
+                f"(max_error_frames {self.max_error_frames})")
         if obs.emergency:
             return Reason.EMERGENCY, obs.emergency
         if obs.heartbeat_age > self.heartbeat_timeout:
@@ -290,9 +321,18 @@ class Supervisor:
                 f"(timeout {self.heartbeat_timeout:.3f} s)")
         if obs.amp_fault:
             return Reason.AMPLIFIER_FAULT, "amplifier reports FAULT"
+        if obs.node_problem:
+            return Reason.NODE_STATE, obs.node_problem
+        if obs.duplicate_node:
+            return Reason.DUPLICATE_NODE, obs.duplicate_node
         if obs.rejected_commands_delta > 0:
             return Reason.AMPLIFIER_REJECTED_COMMANDS, (
                 f"amplifier rejected {obs.rejected_commands_delta} command(s)")
+        self.status_missed = 0 if obs.amp_status_ok else self.status_missed + 1
+        if self.status_missed > self.max_missed:
+            return Reason.FEEDBACK_LOST, (
+                f"{self.status_missed} consecutive cycles without a valid, fresh AmpStatus "
+                f"(max_missed_samples {self.max_missed}): the amplifier's state is unknown")
         if not obs.feedback_ok:
             self.missed += 1
             self._gap += 1
@@ -303,9 +343,7 @@ class Supervisor:
                     f"(max_missed_samples {self.max_missed})")
             return None
         self.missed = 0
-        if not obs.amp_status_ok:
-            pass  # a missing AmpStatus alone is bridged; its heartbeat and fault bits still guard
-        elif not obs.amp_enabled:
+        if obs.amp_status_ok and not obs.amp_enabled:
             return Reason.AMPLIFIER_NOT_ENABLED, "amplifier reports DISABLED while running"
         if obs.encoder_error:
             return Reason.ENCODER_ERROR, "encoder board reports an encoder error"
@@ -329,6 +367,16 @@ class Supervisor:
                 f"{m.count - 1} periods, allowed {m.bound:.4f}: an encoder is stuck or wrong, "
                 "or the amplifier does not apply the commanded torque")
         return None
+
+    def _count_error_frames(self, t: float, n: int) -> int:
+        """Error frames within the window ending at ``t`` (s), this cycle's ``n`` included."""
+        window = self._error_frames
+        if n:
+            window.append((t, n))
+            self._error_frames_in_window += n
+        while window and window[0][0] <= t - self.error_frame_window:
+            self._error_frames_in_window -= window.popleft()[1]
+        return self._error_frames_in_window
 
     def _category1(self, obs: Observation) -> tuple[Reason, str] | None:
         self.overruns = self.overruns + 1 if obs.overrun else 0
