@@ -330,3 +330,60 @@ def test_a_host_that_dies_loses_at_most_the_ship_interval_of_simulated_time(tmp_
     assert logger._process.wait(timeout=30) is not None
     logged = Log(path).messages("/log")
     assert logged and logged[-1][LOG_TIME] >= last - SHIP_LOG_INTERVAL_NS
+
+
+# ---------------------------------------------------------------- a second node with the same ID
+
+
+def _feedback_link():
+    from sea_hil.protocol.frames import EncoderFeedback
+
+    codec = Codec()
+    channel = f"duplicate-{id(codec)}"
+    bus = can.Bus(interface="virtual", channel=channel)
+    link = RigLink(bus, codec, RealTimeClock(), PERIOD)
+
+    def frame(ep: Endpoint, echo: int) -> can.Message:
+        return ep.make(EncoderFeedback(sync_echo=echo, motor_counts=0, load_counts=0))
+
+    return bus, link, frame
+
+
+def test_late_replies_are_not_a_second_node():
+    # Replies arriving a cycle late sit next to the next cycle's: two per cycle, but each SyncEcho once.
+    bus, link, frame = _feedback_link()
+    try:
+        node = Endpoint(link.codec)
+        for echo in range(1, 40):
+            link.handle(frame(node, echo))
+        assert link.duplicate == ""
+    finally:
+        bus.shutdown()
+
+
+def test_two_nodes_answering_each_sync_are_seen():
+    # the second node's alive counters run alongside the first's: its frames are rejected as
+    # repeated or out of sequence, but their contents (the same SyncEcho) still show it
+    bus, link, frame = _feedback_link()
+    try:
+        node, second = Endpoint(link.codec), Endpoint(link.codec)
+        for echo in range(1, 4):
+            link.handle(frame(node, echo))
+            link.handle(frame(second, echo))
+        assert "two nodes answer with EncoderFeedback" in link.duplicate
+    finally:
+        bus.shutdown()
+
+
+# ---------------------------------------------------------------- the encoder step over real time
+
+
+def test_the_encoder_step_limit_uses_the_measured_interval_of_a_late_host():
+    # A real-time host that overran samples 3 periods apart although it counts one cycle: a load
+    # at max_velocity moves 3 periods' worth, which is physical; in one period it would not be.
+    v = CONFIG.supervisor.max_velocity * 0.9
+    sup = running_supervisor()
+    assert sup.step(Observation(t=0.0, q=0.0)).state is State.RUNNING
+    assert sup.step(Observation(t=3 * PERIOD, q=v * 3 * PERIOD)).state is State.RUNNING
+    d = sup.step(Observation(t=4 * PERIOD, q=v * 3 * PERIOD + v * 3 * PERIOD))
+    assert d.reason is Reason.IMPLAUSIBLE_ENCODER_STEP and "load" in d.text

@@ -575,3 +575,25 @@ def test_a_command_replayed_after_the_disable_is_rejected_even_when_its_counter_
     host.send_raw(sent[len(sent) - back])
     assert host.rig.amp_state is AmpState.DISABLED and host.rig.setpoint == 0.0
     assert host.rig.rejected_commands == before + 1
+
+
+def test_any_frame_of_any_length_on_any_id_is_rejected_and_counted_never_raised(host):
+    # The firmware must survive whatever arrives: short and long frames, remote, error, extended
+    # and FD frames, on the host's IDs and on foreign ones.  A request with a bad frame gets its
+    # Ack BAD_E2E; a bad AmpCommand is counted.
+    ids = [host.codec.frame_id(n) for n in ("Sync", "AmpCommand", "Configure", "FaultReset", "HeartbeatHost")]
+    before = host.rig.rejected_commands
+    for frame_id in [*ids, 0x000, 0x123, 0x7FF]:
+        for n in range(9):
+            host.send_raw(can.Message(arbitration_id=frame_id, data=bytes(n), is_extended_id=False,
+                                      check=False))
+        host.send_raw(can.Message(arbitration_id=frame_id, is_remote_frame=True, dlc=8, is_extended_id=False))
+        host.send_raw(can.Message(arbitration_id=frame_id, is_error_frame=True, is_extended_id=False))
+        host.send_raw(can.Message(arbitration_id=frame_id | 0x10000000, data=bytes(8), is_extended_id=True))
+        host.send_raw(can.Message(arbitration_id=frame_id, data=bytes(64), is_fd=True, is_extended_id=False))
+    assert host.rig.amp_state is AmpState.DISABLED and host.rig.setpoint == 0.0
+    assert host.rig.rejected_commands > before, "the bad AmpCommands were counted"
+    acks = host.payloads(host.decoded(host.collect()), Ack)
+    assert acks and all(a.result is AckResult.BAD_E2E for a in acks)
+    host.cycle_once()  # and it still answers a Sync
+    assert status_of(host.cycle_once()).state is AmpState.DISABLED

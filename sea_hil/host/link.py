@@ -10,9 +10,9 @@ Every frame goes through here, so every frame is logged exactly once, with its E
   :class:`~sea_hil.protocol.codec.Endpoint`); a valid, fresh frame is handed to the node monitor,
   which may still find it stale (a heartbeat whose uptime does not advance); a rejected one is
   counted by reason; a CAN error frame is counted (``error_frames``; the supervisor trips on
-  their rate); replies to Sync with a good CRC are counted per frame ID and Sync: two or more in
-  :data:`DUPLICATE_CYCLES` consecutive cycles mean a second node answers with that ID
-  (``duplicate``);
+  their rate); replies to Sync with a good CRC are counted per frame ID and SyncEcho: the same
+  SyncEcho twice, for :data:`DUPLICATE_ECHOES` Syncs in a row, means a second node answers with
+  that ID (``duplicate``; a late reply carries its own, older SyncEcho and does not count);
 * one Sync exchange (:meth:`RigLink.exchange`): Sync(k), then EncoderFeedback(k) and
   AmpStatus(k) -- a reply counts only with the SyncEcho of this Sync -- until a deadline.  The
   control cycle, bring-up and the observation after a stop all use it.
@@ -52,8 +52,8 @@ STALE = "stale"
 #: s a late receive waits on a bus that filters in software: python-can's ``recv(timeout=0)``
 #: returns None for a filtered frame even with wanted frames queued behind it
 LATE_WAIT = 1e-4
-#: consecutive Sync cycles with two or more replies of one frame ID: a second node answers with it
-DUPLICATE_CYCLES = 2
+#: consecutive Syncs answered twice with one frame ID (the same SyncEcho): a second node answers
+DUPLICATE_ECHOES = 2
 #: rejections that still prove a node sent the frame (its CRC was good)
 _SENT_BY_A_NODE = (RejectReason.REPEATED_COUNTER, RejectReason.WRONG_SEQUENCE)
 
@@ -92,11 +92,13 @@ class RigLink:
         self.rejected_frames: dict[str, int] = {}
         self.bus_error = ""
         self.error_frames = 0  # CAN error frames received so far
-        #: "" or which frame ID a second node answers with (DUPLICATE_CYCLES cycles in a row)
+        #: "" or which frame ID a second node answers with (DUPLICATE_ECHOES Syncs in a row)
         self.duplicate = ""
         self._reply_ids = {codec.frame_id(n): n for n in ("EncoderFeedback", "AmpStatus")}
-        self._replies = dict.fromkeys(self._reply_ids, 0)  # this cycle's replies per frame ID
-        self._duplicate_streak = 0
+        #: per reply frame ID: the last SyncEcho seen, how often, and how many Syncs in a row twice
+        self._last_echo = dict.fromkeys(self._reply_ids, -1)
+        self._echo_count = dict.fromkeys(self._reply_ids, 0)
+        self._twice = dict.fromkeys(self._reply_ids, 0)
         self.cycle = 0  # counter of the last Sync sent
         self._echo = -1  # SyncEcho a reply must carry to answer the current Sync
         self._send_lock = threading.Lock()
@@ -181,9 +183,9 @@ class RigLink:
             self.error_frames += 1
         result = self.endpoint.receive(msg)
         frame_id = msg.arbitration_id
-        if frame_id in self._replies and (
+        if frame_id in self._reply_ids and (
                 not isinstance(result, Rejected) or result.reason in _SENT_BY_A_NODE):
-            self._replies[frame_id] += 1
+            self._count_reply(frame_id, result, msg)
         if isinstance(result, Rejected):
             key = result.reason.value
         elif not self.on_received(result):
@@ -240,7 +242,6 @@ class RigLink:
 
         ``arrival`` is measured from ``since`` (the cycle's scheduled start), in s.
         """
-        self._count_replies()
         self.cycle += 1
         self._echo = self.codec.sync_echo(self.cycle)
         self.send(Sync(self.cycle))
@@ -260,16 +261,24 @@ class RigLink:
                 status = r.payload
         return Exchange(self.cycle, t_sync, feedback, status, arrival, round_trip)
 
-    def _count_replies(self) -> None:
-        """Close the last cycle's reply count (before the next Sync): a duplicate node?"""
-        most, frame_id = max((n, i) for i, n in self._replies.items())
-        self._duplicate_streak = self._duplicate_streak + 1 if most >= 2 else 0
-        if self._duplicate_streak >= DUPLICATE_CYCLES and not self.duplicate:
-            name = self._reply_ids[frame_id]
-            self.duplicate = (f"two nodes answer with {name} (frame ID 0x{frame_id:03X}): {most} replies "
-                              f"to one Sync, {self._duplicate_streak} cycles in a row")
-        for i in self._replies:
-            self._replies[i] = 0
+    def _count_reply(self, frame_id: int, result: Received | Rejected, msg: can.Message) -> None:
+        """A reply with a good CRC: the same SyncEcho twice, Syncs in a row, is a second node."""
+        if isinstance(result, Received):
+            echo = getattr(result.payload, "sync_echo", -1)
+        else:  # rejected for its alive counter only: its contents are a node's
+            echo = int(self.codec.decode_signals(msg).get("SyncEcho", -1))
+        if echo != self._last_echo[frame_id]:
+            if self._echo_count[frame_id] < 2 and self._last_echo[frame_id] >= 0:
+                self._twice[frame_id] = 0  # the last Sync was answered once
+            self._last_echo[frame_id], self._echo_count[frame_id] = echo, 1
+            return
+        self._echo_count[frame_id] += 1
+        if self._echo_count[frame_id] == 2:
+            self._twice[frame_id] += 1
+            if self._twice[frame_id] >= DUPLICATE_ECHOES and not self.duplicate:
+                name = self._reply_ids[frame_id]
+                self.duplicate = (f"two nodes answer with {name} (frame ID 0x{frame_id:03X}): each of "
+                                  f"{self._twice[frame_id]} Syncs in a row answered twice")
 
     # -- the bus itself
 

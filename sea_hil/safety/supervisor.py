@@ -166,7 +166,7 @@ class Supervisor:
         self.max_missed = sup.max_missed_samples
         self.heartbeat_timeout = sup.heartbeat_timeout_periods * heartbeat_period
         self.max_overruns = sup.max_consecutive_overruns
-        self.max_step_q = sup.max_velocity * self.period
+        self.max_velocity = sup.max_velocity
         self.max_torque = sup.max_torque
         self.stop_duration = sup.category1_duration
         self.user_stop_category = sup.user_stop_category
@@ -205,6 +205,7 @@ class Supervisor:
         self._violating: set[Reason] = set()  # log-only violations in progress (one notice each)
         self._notice = ""
         self._last_q: float | None = None
+        self._last_sample_t = 0.0
         self._last_theta: float | None = None
         self._gap = 1
         self._stop_started: float | None = None
@@ -351,15 +352,18 @@ class Supervisor:
             return Reason.IMPLAUSIBLE_TORQUE, (
                 f"spring torque estimate {obs.tau:.3f} Nm beyond max_torque {self.max_torque} Nm")
         if self._last_q is not None and self._last_theta is not None:
-            limit = self.max_step_q * self._gap
+            # over the measured interval when it is longer (a real-time host that overran)
+            elapsed = max(self._gap * self.period, obs.t - self._last_sample_t)
+            limit = self.max_velocity * elapsed
             dq = abs(obs.q - self._last_q)
             dth = abs(obs.theta - self._last_theta)
             if dq > limit or dth > limit:
                 which, step = ("load", dq) if dq > limit else ("motor", dth)
                 return Reason.IMPLAUSIBLE_ENCODER_STEP, (
-                    f"{which} encoder moved {step:.4f} rad in {self._gap} period(s), "
-                    f"physically at most {limit:.4f} rad")
+                    f"{which} encoder moved {step:.4f} rad in {elapsed * 1e3:.1f} ms "
+                    f"({self._gap} period(s)), physically at most {limit:.4f} rad")
         self._last_q, self._last_theta, self._gap = obs.q, obs.theta, 1
+        self._last_sample_t = obs.t
         if self.momentum.update(obs.t, obs.theta, obs.tau, obs.tau_m_applied):
             m = self.momentum
             return Reason.MOMENTUM_MISMATCH, (
