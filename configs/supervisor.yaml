@@ -20,3 +20,6 @@ model_check_relative: 0.1      # ... 10 % of the net torque impulse (Kt, B); bey
 bringup_timeout: 2.0           # s to wait for each bring-up step
 user_stop_category: 0          # an operator stop (Ctrl-C, SIGTERM): 0 = torque off at once, 1 = controlled
 post_stop_observation: 0.25    # s of Sync with torque off after the stop: the log shows its effect
+policy:                        # a user's policy run through the Python API (docs/api.md)
+  budget: 0.3                  # share of a period a policy call may take; slower: result discarded, held, an overrun
+  max_errors: 0                # consecutive policy errors (exception, invalid return) held before the category 0 stop

@@ -15,6 +15,7 @@ import uuid
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import can
 
@@ -28,12 +29,16 @@ from sea_hil.host.bus import BusSpec
 from sea_hil.host.clock import LockstepClock, RealTimeClock, RealtimeSettings
 from sea_hil.host.driver import Driver
 from sea_hil.host.lockstep import InProcessChannel, LockstepBus
+from sea_hil.host.policy import PolicyRunner
 from sea_hil.host.signals import StopRequest
 from sea_hil.host.stats import RunSummary
 from sea_hil.log.live import LiveSettings
 from sea_hil.log.process import ProcessMcapLogger
 from sea_hil.resources import DBC_PATH
 from sea_hil.rig.plant import Truth
+
+if TYPE_CHECKING:
+    from sea_hil.rig.virtual_rig import VirtualRig
 
 
 @dataclass
@@ -117,48 +122,103 @@ def _no_stopwatch() -> float:
 
 
 def run_session(config: Config, scenario: Scenario, options: RunOptions) -> RunResult:
-    """Bring up, run and shut down one session; never leaves the amplifier enabled."""
-    from sea_hil.rig.virtual_rig import VirtualRig
+    """Bring up, run and shut down one session; never leaves the amplifier enabled.
 
-    wall_start = time.monotonic()
-    scenario = resolve_held(scenario, config)  # a "held" start: the law in force's hold torque
-    duration = options.duration if options.duration is not None else scenario.duration
-    in_process = options.bus is None
-    lockstep = options.lockstep and in_process
-    if in_process:
-        # a private channel per session (parallel runs never share a bus); logged as "in-process"
-        interface, channel = "virtual", "in-process"
+    ``sea-hil run``: open a :class:`Session`, run the scenario's reference for ``options.duration``
+    (None: the scenario's), close it.
+    """
+    session = Session(config, scenario, options)
+    with session:
+        session.run(options.duration)
+    assert session.result is not None
+    return session.result
+
+
+class Session:
+    """One run's resources and the guaranteed shutdown order, as a context manager.
+
+    ``__enter__`` builds the buses, the log, the virtual rig (in-process runs) and the driver and
+    brings the rig up (or :meth:`run` does; a failed bring-up is kept in :attr:`bringup_error`,
+    not raised);
+    :meth:`run` runs the control loop on a dedicated thread (the scenario's reference, or a
+    user's policy: :mod:`sea_hil.host.policy`); ``__exit__`` -- also on any exception -- disables
+    the amplifier, then stops the threads, then closes the log, then the buses, and leaves the
+    outcome in :attr:`result`.  Used by :func:`run_session` (``sea-hil run``) and
+    :func:`sea_hil.api.open_rig`.
+    """
+
+    def __init__(self, config: Config, scenario: Scenario, options: RunOptions,
+                 bring_up_on_open: bool = True) -> None:
+        """``bring_up_on_open`` False: the bring-up runs at the start of :meth:`run` (a real-time
+        rig then never sits enabled without commands while the caller does something else)."""
+        self.config = config
+        self.bring_up_on_open = bring_up_on_open
+        self.brought_up = False
+        self.options = options
+        self.scenario = resolve_held(scenario, config)  # a "held" start: the law in force's hold torque
+        self.in_process = options.bus is None
+        self.lockstep = options.lockstep and self.in_process
+        self.logger: ProcessMcapLogger | None = None
+        self.driver: Driver | None = None
+        self.clock: LockstepClock | RealTimeClock | None = None
+        self.bringup_error = ""
+        self.summary = RunSummary()
+        self.result: RunResult | None = None
+        self.runs = 0
+        self._rig: VirtualRig | None = None
+        self._host_bus: can.BusABC | None = None
+        self._rig_bus: can.BusABC | None = None
+        self._status_stop = threading.Event()
+        self._status_thread: threading.Thread | None = None
+        self._wall_start = 0.0
+        self._closed = False
+
+    def __enter__(self) -> Session:
+        try:
+            self._open()
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _open(self) -> None:
+        from sea_hil.rig.virtual_rig import VirtualRig
+
+        config, options, scenario = self.config, self.options, self.scenario
+        self._wall_start = time.monotonic()
+        lockstep = self.lockstep
+        if self.in_process:
+            # a private channel per session (parallel runs never share a bus); logged as "in-process"
+            interface, channel = "virtual", "in-process"
+            if lockstep:
+                wire = InProcessChannel(channel)
+                host_bus, rig_bus = wire.endpoint(), wire.endpoint()
+            else:  # two threads: python-can's thread-safe virtual interface
+                private = f"sea-hil-{uuid.uuid4().hex[:8]}"
+                host_bus = can.Bus(interface=interface, channel=private)
+                rig_bus = can.Bus(interface=interface, channel=private)
+            self._host_bus, self._rig_bus = host_bus, rig_bus
+        else:
+            assert options.bus is not None
+            interface, channel = options.bus.interface, options.bus.channel
+            host_bus = self._host_bus = options.bus.open(config.rig.bus.bitrate)
+        clock: LockstepClock | RealTimeClock
         if lockstep:
-            wire = InProcessChannel(channel)
-            host_bus, rig_bus = wire.endpoint(), wire.endpoint()
-        else:  # two threads: python-can's thread-safe virtual interface
-            private = f"sea-hil-{uuid.uuid4().hex[:8]}"
-            host_bus = can.Bus(interface=interface, channel=private)
-            rig_bus = can.Bus(interface=interface, channel=private)
-    else:
-        assert options.bus is not None
-        interface, channel = options.bus.interface, options.bus.channel
-        host_bus = options.bus.open(config.rig.bus.bitrate)
-        rig_bus = None
-    clock: LockstepClock | RealTimeClock
-    if lockstep:
-        epoch_ns = time.time_ns() if options.log_epoch is None else round(options.log_epoch * 1e9)
-        # a reproducible log holds no machine-dependent number: compute times are not measured
-        clock = LockstepClock(epoch_ns=epoch_ns,
-                              perf=time.perf_counter if options.log_epoch is None else _no_stopwatch)
-    else:
-        clock = RealTimeClock()
-    logger = None
-    rig = None
-    status_stop = threading.Event()
-    status_thread = None
-    result_summary = RunSummary()
-    bringup_error = ""
-    try:
+            epoch_ns = time.time_ns() if options.log_epoch is None else round(options.log_epoch * 1e9)
+            # a reproducible log holds no machine-dependent number: compute times are not measured
+            clock = LockstepClock(epoch_ns=epoch_ns,
+                                  perf=time.perf_counter if options.log_epoch is None else _no_stopwatch)
+        else:
+            clock = RealTimeClock()
+        self.clock = clock
         if options.log_path is not None or options.live is not None:
-            logger = _open_logger(options.log_path, config, scenario, interface, channel, clock,
-                                  reproducible=options.log_epoch is not None, live=options.live)
-        if in_process:
+            self.logger = _open_logger(options.log_path, config, scenario, interface, channel, clock,
+                                       reproducible=options.log_epoch is not None, live=options.live)
+        logger = self.logger
+        if self.in_process:
             assert rig_bus is not None
             lg = logger
 
@@ -174,62 +234,103 @@ def run_session(config: Config, scenario: Scenario, options: RunOptions) -> RunR
                 if lg is not None:
                     lg.event(clock.wall_ns(), level, text, name="virtual-rig")
 
-            rig = VirtualRig(rig_bus, config, scenario, lockstep=lockstep,
-                             clock=clock.now if lockstep else time.monotonic,
-                             on_truth=on_truth, on_event=on_event)
+            rig = self._rig = VirtualRig(rig_bus, config, scenario, lockstep=lockstep,
+                                         clock=clock.now if lockstep else time.monotonic,
+                                         on_truth=on_truth, on_event=on_event)
             if isinstance(clock, LockstepClock):
                 # simulated time: the rig runs when the host sends or waits (no thread)
                 clock.on_advance.append(rig.pump)
-                host_bus = LockstepBus(host_bus, clock, rig.pump, step=config.rig.period / 5)
+                host_bus = self._host_bus = LockstepBus(host_bus, clock, rig.pump, step=config.rig.period / 5)
             else:
                 rig.start()
-        driver = Driver(host_bus, config, clock=clock, logger=logger,
-                        reference=ReferenceTrajectory(scenario.config.reference),
-                        channel=f"{interface}:{channel}",
-                        realtime=None if lockstep else options.realtime)
+        driver = self.driver = Driver(host_bus, config, clock=clock, logger=logger,
+                                      reference=ReferenceTrajectory(scenario.config.reference),
+                                      channel=f"{interface}:{channel}",
+                                      realtime=None if lockstep else options.realtime)
         driver.on_output = options.on_output
         if logger is not None:
             logger.wait_ready()
             if options.on_live is not None and logger.live_url:
                 options.on_live(logger.live_url)
         if options.status is not None:
-            status_thread = threading.Thread(target=_status_loop, args=(options.status, driver, status_stop),
-                                             name="sea-hil-status", daemon=True)
-            status_thread.start()
+            self._status_thread = threading.Thread(target=_status_loop,
+                                                   args=(options.status, driver, self._status_stop),
+                                                   name="sea-hil-status", daemon=True)
+            self._status_thread.start()
+        if self.bring_up_on_open:
+            self.bring_up()
+
+    def bring_up(self) -> bool:
+        """Bring the rig up (once); False, with :attr:`bringup_error` set, when it failed."""
+        if self.brought_up or self.bringup_error:
+            return not self.bringup_error
+        assert self.driver is not None and self.clock is not None
         try:
-            try:
-                driver.bring_up()
-            except BringupError as exc:
-                bringup_error = str(exc)
-                if logger is not None:
-                    logger.event(clock.wall_ns(), "ERROR", f"bring-up failed: {exc}")
-            else:
-                result_summary = _run_in_thread(driver, duration, options.stop or StopRequest())
-        finally:
-            driver.shutdown()
-            driver.drain_pending()
-    finally:
-        status_stop.set()
-        if status_thread is not None:
-            status_thread.join(timeout=1.0)
-        if rig is not None and not lockstep:
-            rig.stop()
+            self.driver.bring_up()
+        except BringupError as exc:
+            self.bringup_error = str(exc)
+            if self.logger is not None:
+                self.logger.event(self.clock.wall_ns(), "ERROR", f"bring-up failed: {exc}")
+            return False
+        self.brought_up = True
+        return True
+
+    def run(self, duration: float | None = None, policy: PolicyRunner | None = None) -> RunSummary:
+        """Run the control loop for ``duration`` s (None: the scenario's), with ``policy`` if given,
+        until it ends, the operator stops it or the supervisor does; the run's summary.
+
+        One run per session (a second one raises RuntimeError); after a failed bring-up nothing
+        runs and the (empty) summary is returned.
+        """
+        if self.runs:
+            raise RuntimeError("a session runs once: the supervisor is SAFE after its run; open a new one")
+        if self._closed or self.driver is None:
+            raise RuntimeError("the session is closed")
+        self.runs += 1
+        if not self.bring_up():
+            return self.summary
+        self.driver.cycle.policy = policy
+        self.summary = _run_in_thread(self.driver, self.scenario.duration if duration is None else duration,
+                                      self.options.stop or StopRequest())
+        return self.summary
+
+    def close(self) -> RunResult:
+        """Shut down in the guaranteed order (idempotent); the session's :class:`RunResult`."""
+        if self._closed:
+            assert self.result is not None
+            return self.result
+        self._closed = True
         dropped = 0
         log_path = None
         try:
-            if logger is not None:
-                log_path = logger.close()
-                dropped = logger.dropped  # after close: a writer process reports its drops then
+            if self.driver is not None:
+                try:
+                    self.driver.shutdown()
+                finally:
+                    self.driver.drain_pending()
         finally:
-            with contextlib.suppress(Exception):
-                host_bus.shutdown()
-            if rig_bus is not None:
-                with contextlib.suppress(Exception):
-                    rig_bus.shutdown()
-    return RunResult(summary=result_summary, log_path=log_path,
-                     expected_stop=_stopped_by_an_injected_fault(result_summary, scenario),
-                     bringup_error=bringup_error, dropped_log_records=dropped, lockstep=lockstep,
-                     wall_s=time.monotonic() - wall_start, period=config.rig.period)
+            self._status_stop.set()
+            if self._status_thread is not None:
+                self._status_thread.join(timeout=1.0)
+            if self._rig is not None and not self.lockstep:
+                self._rig.stop()
+            try:
+                if self.logger is not None:
+                    log_path = self.logger.close()
+                    dropped = self.logger.dropped  # after close: a writer process reports its drops then
+            finally:
+                if self._host_bus is not None:
+                    with contextlib.suppress(Exception):
+                        self._host_bus.shutdown()
+                if self._rig_bus is not None:
+                    with contextlib.suppress(Exception):
+                        self._rig_bus.shutdown()
+                self.result = RunResult(
+                    summary=self.summary, log_path=log_path,
+                    expected_stop=_stopped_by_an_injected_fault(self.summary, self.scenario),
+                    bringup_error=self.bringup_error, dropped_log_records=dropped, lockstep=self.lockstep,
+                    wall_s=time.monotonic() - self._wall_start, period=self.config.rig.period)
+        return self.result
 
 
 def _stopped_by_an_injected_fault(summary: RunSummary, scenario: Scenario) -> bool:

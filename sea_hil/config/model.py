@@ -286,6 +286,22 @@ class ControllerConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
+class PolicyConfig:
+    """A user's policy (``sea_hil.open_rig(...).run(policy)``): its time budget and errors."""
+
+    budget: float = param(
+        0.3, unit="periods", gt=0.0, le=1.0,
+        doc="the policy may take this share of a control period (perf_counter); a slower call's result "
+            "is discarded, the last safe request held, and the cycle counts as a loop overrun "
+            "(max_consecutive_overruns of them: category 1 stop LOOP_OVERRUN)")
+    max_errors: int = param(
+        0, ge=0, le=1000,
+        doc="consecutive policy errors (an exception, or a return that is no valid request: wrong type, "
+            "NaN, negative K or D) held with the last safe request before the category 0 stop "
+            "EXCEPTION; 0 = the first error stops")
+
+
+@dataclass(frozen=True, kw_only=True)
 class SupervisorConfig:
     """``configs/supervisor.yaml``: host-side watchdogs and stop behaviour."""
 
@@ -326,6 +342,7 @@ class SupervisorConfig:
         "1 = damping only for category1_duration, then torque off"))
     post_stop_observation: float = param(unit="s", ge=0.0, le=60.0,
                                          doc="Sync with torque off after a stop: the log shows its effect")
+    policy: PolicyConfig = param(doc="a user's policy run through the Python API (docs/api.md)")
 
 
 @dataclass(frozen=True, kw_only=True)

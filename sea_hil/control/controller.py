@@ -17,13 +17,16 @@ from dataclasses import dataclass
 
 from sea_hil.config.model import Config, LoadAcceleration, SafetyMode
 from sea_hil.config.scenario import Scenario
+from sea_hil.control.command import Impedance, Request, Torque
 from sea_hil.control.estimator import StateEstimator
-from sea_hil.control.impedance import MODE_REFLEX, ImpedanceLaw, virtual_energy
+from sea_hil.control.impedance import MODE_REFLEX, MODE_TORQUE, ImpedanceLaw, virtual_energy
 from sea_hil.control.reference import REGULATION, Reference, ReferenceTrajectory
 from sea_hil.control.release import ReleaseReflex, hold_torque_cap
 from sea_hil.control.stability import check_stability
+from sea_hil.control.torque_filter import TorqueFilter
 from sea_hil.control.torque_loop import TorqueController
 from sea_hil.safety.energy_monitor import ACTIVE, EnergyMonitor, LimitMonitor, storage
+from sea_hil.safety.release_bound import ReleaseModel, largest_feasible_hold
 
 
 @dataclass(frozen=True, slots=True)
@@ -86,6 +89,22 @@ class ControlOutput:
     delivered: float = 0.0  # energy delivered to the load in the current P_act > 0 excursion, J
     available: float = 0.0  # E_avail when that excursion began, J
     power_excess: float = math.nan  # int (P_act - P_max)+ dt over the check's window, J (NaN: no limit)
+    tau_request: float = math.nan  # a policy's torque request before the filter, Nm (NaN: no torque request)
+
+
+@dataclass(frozen=True, slots=True)
+class Estimate:
+    """The state estimate of one sample (:meth:`SafetyController.estimate`), SI units."""
+
+    q: float
+    q_dot: float
+    q_ddot: float  # the load acceleration estimate torque_loop.load_acceleration names
+    q_dddot: float  # 0 without torque_loop.higher_derivatives
+    theta: float
+    theta_dot: float
+    tau: float
+    tau_dot: float
+    dt: float | None  # s since the previous valid sample (None: none, or this one is not valid)
 
 
 class SafetyController:
@@ -114,6 +133,14 @@ class SafetyController:
         self._power_max = ctrl.safety.power_max if modulated else math.nan
         self.limits = LimitMonitor(rig.period, config.supervisor.power_excess_window,
                                    self._power_max if modulated else math.inf)
+        # a policy's torque request (control/torque_filter.py): horizon, hold cap, unloading gains
+        horizon = 2.0 * rig.period + rig.bus.command_latency
+        cap = self.hold_cap.torque if math.isfinite(self.hold_cap.torque) else largest_feasible_hold(
+            ReleaseModel.from_rig(rig), ctrl.safety.power_max, horizon)
+        self.torque_filter = TorqueFilter(self._k, self._M, rig.period, horizon, ctrl.safety.energy_max,
+                                          ctrl.safety.power_max, cap, on=modulated)
+        self._unload_kp = ctrl.safety.release.reflex_kp
+        self._unload_kd = ctrl.safety.release.reflex_kd
         self._last_valid_t: float | None = None  # s, time of the last valid sample
         self._tau_m_applied = 0.0  # command of the previous cycle (Nm)
         self._tau_m_before = 0.0  # command of the cycle before that (Nm)
@@ -138,11 +165,18 @@ class SafetyController:
         if self.reflex is not None:
             self.reflex.reset()
         self.limits.reset()
+        self.torque_filter.reset()
         self._tau_m_applied = self._tau_m_before = 0.0
         self._last_valid_t = None
 
     def step(self, sample: Sample, *, stop: bool = False) -> ControlOutput:
-        """One cycle; ``stop=True`` is the category-1 stop: K = 0, D = category1_damping."""
+        """One cycle on the sample's reference; ``stop=True`` is the category-1 stop: K = 0,
+        D = category1_damping."""
+        return self.control(sample, self.estimate(sample), None, stop=stop)
+
+    def estimate(self, sample: Sample) -> Estimate:
+        """The first half of a cycle: the state estimate of ``sample`` (call once per sample,
+        then :meth:`control`)."""
         est = self.estimator
         dt = None  # time since the previous valid sample: one period in lockstep, jitters in real time
         if sample.valid:
@@ -150,25 +184,69 @@ class SafetyController:
                 dt = sample.t - self._last_valid_t
             self._last_valid_t = sample.t
         est.update_counts(sample.motor_counts, sample.load_counts, sample.valid, dt)
-        q, theta, q_dot, theta_dot = est.q, est.theta, est.q_dot, est.theta_dot
-        tau, tau_dot = est.tau, est.tau_dot
-        ref = REGULATION if stop else sample.reference
-        q_ddot = est.load_acceleration(self._load_acceleration)
-        q_dddot = est.q_dddot if self._higher else 0.0
+        return Estimate(q=est.q, q_dot=est.q_dot, q_ddot=est.load_acceleration(self._load_acceleration),
+                        q_dddot=est.q_dddot if self._higher else 0.0, theta=est.theta,
+                        theta_dot=est.theta_dot, tau=est.tau, tau_dot=est.tau_dot, dt=dt)
+
+    def control(self, sample: Sample, estimate: Estimate, request: Request | None = None, *,
+                stop: bool = False) -> ControlOutput:
+        """The second half of a cycle: the command for ``estimate`` (of ``sample``).
+
+        ``request`` (a policy's, :mod:`sea_hil.control.command`): None = the sample's reference
+        with the configured impedance; a Reference in its place; an Impedance (K, D limited by
+        :meth:`ImpedanceLaw.requested_gains`); a Torque (through :class:`TorqueFilter`).  The
+        category-1 stop (``stop``) and the release reflex override any request.
+        """
+        q, theta, q_dot, theta_dot = estimate.q, estimate.theta, estimate.q_dot, estimate.theta_dot
+        tau, tau_dot, dt = estimate.tau, estimate.tau_dot, estimate.dt
+        torque_request: Torque | None = None
+        impedance_request: Impedance | None = None
+        K_field: float | None = None  # an impedance request's K in the field's potential
+        if stop or request is None:
+            ref = REGULATION if stop else sample.reference
+        elif isinstance(request, Reference):
+            ref = request
+        elif isinstance(request, Impedance):
+            impedance_request, ref = request, request.reference
+        else:
+            torque_request, ref = request, Reference(q=q)  # no set point: e = 0
+        q_ddot = estimate.q_ddot
+        q_dddot = estimate.q_dddot
         e = ref.q - q
         e_dot = ref.q_dot - q_dot
         e_ddot = ref.q_ddot - q_ddot
         e_dddot = ref.q_dddot - q_dddot
 
         reflex = self.reflex
+        if reflex is not None and torque_request is not None:
+            reflex.reset()  # the torque filter unloads the spring itself (rule 4); no stale hold after
+            reflex = None
         if reflex is not None and not stop and (
                 reflex.update(sample.t, q, q_dot, tau, tau_dot) if sample.valid else reflex.active):
             # released: render a free load (K = D = 0) and null the spring (control/release.py)
             K = D = D_bar = 0.0
             e_lim, p_lim, mode = True, True, MODE_REFLEX
             tau_ref, tau_ff, tau_m_req = 0.0, 0.0, reflex.torque(tau, tau_dot)
+        elif torque_request is not None:
+            # rendered impedance none (K = D = 0): the filtered tau* through (9), tau*_dot = 0
+            K = D = D_bar = 0.0
+            mode = MODE_TORQUE
+            tf = self.torque_filter
+            tf.account(tau * q_dot)
+            tau_ref, e_lim, p_lim = tf.limit(torque_request.tau, q_dot)
+            tau_ff = self.torque.feedforward(0.0, 0.0, tau_ref, 0.0, 0.0, q_ddot, 0.0, 0.0)
+            if p_lim or tf.urgent(tau, q_dot):  # unload the spring with the reflex's gains
+                tau_ref = tf.unloading_target(tau_ref, tau, q_dot)
+                tau_ff = self.torque.feedforward(0.0, 0.0, tau_ref, 0.0, 0.0, q_ddot, 0.0, 0.0)
+                tau_m_req = tau_ff + self._unload_kp * (tau_ref - tau) - self._unload_kd * tau_dot
+            else:
+                tau_m_req = self.torque.motor_torque(tau_ref, tau, 0.0, tau_dot, tau_ff)
         else:
-            K, D, D_bar, e_lim, p_lim, mode = self.impedance.gains(e, e_dot, stop)
+            if impedance_request is None:
+                K, D, D_bar, e_lim, p_lim, mode = self.impedance.gains(e, e_dot, stop)
+            else:
+                K, D, D_bar, e_lim, p_lim, mode, K_field = self.impedance.requested_gains(
+                    impedance_request.K, impedance_request.D, e, e_dot, stop)
             tau_ref, tau_ff, tau_m_req = self.torque.command(
                 K, D, e, e_dot, e_ddot, e_dddot, q_ddot, tau, tau_dot,
                 ref.q_ddot, ref.q_dddot, ref.q_ddddot, self._M)
@@ -181,13 +259,20 @@ class SafetyController:
         self._tau_m_before, self._tau_m_applied = self._tau_m_applied, tau_m
         mon = self.monitor
         P_act = tau * q_dot
-        E_avail = 0.5 * tau * tau / self._k + self.impedance.potential(e)
+        spring = 0.5 * tau * tau / self._k
+        if torque_request is not None:  # what the load could receive: the spring, or the tank
+            level = self.torque_filter.level
+            E_avail = spring if spring > level else level
+        elif impedance_request is not None:
+            E_avail = spring + self.impedance.potential(e, K_field)
+        else:
+            E_avail = spring + self.impedance.potential(e)
         limits = self.limits
         limits.update(P_act, E_avail, tau * ref.q_dot)
         return ControlOutput(
             t=sample.t, q=q, q_dot=q_dot, theta=theta, theta_dot=theta_dot,
             tau=tau, tau_ref=tau_ref, tau_m=tau_m, current=current, q_ref=ref.q,
-            K=K, D=D, K_nominal=self.impedance.K_nominal, D_bar=D_bar,
+            K=K, D=D, K_nominal=self.impedance.K_nominal if K_field is None else K_field, D_bar=D_bar,
             energy_limited=e_lim, power_limited=p_lim, mode=mode,
             E_p=virtual_energy(K, e),
             V=storage(self._B, self._k, theta_dot, theta - q),
@@ -199,6 +284,7 @@ class SafetyController:
             tau_m_applied=applied, energy_max=self._energy_max, power_max=self._power_max,
             E_avail=E_avail, delivered=limits.delivered, available=limits.available,
             power_excess=limits.power_excess if math.isfinite(self._power_max) else math.nan,
+            tau_request=math.nan if torque_request is None else torque_request.tau,
         )
 
 

@@ -29,6 +29,7 @@ MODE_PASSIVE = "passive"
 MODE_DISSIPATIVE = "dissipative"
 MODE_STOP = "stop"
 MODE_REFLEX = "reflex"  # the release-aware law's release reflex (control/release.py)
+MODE_TORQUE = "torque"  # a policy's torque request through the energy/power filter (control/torque_filter.py)
 
 
 def impedance_torque(K: float, D: float, e: float, e_dot: float, M: float, q_ref_ddot: float) -> float:
@@ -100,8 +101,8 @@ def max_modulated_damping(K_nominal: float, E_max: float, P_max: float, D_bar_no
 class ImpedanceLaw:
     """K, D and tau* per cycle from the config (modes of Table I, stop, off)."""
 
-    __slots__ = ("D_bar_nominal", "D_dissipative", "D_stop", "E_max", "K_nominal", "M", "P_max",
-                 "hold_cap", "mode", "zeta")
+    __slots__ = ("D_bar_nominal", "D_dissipative", "D_max", "D_stop", "E_max", "K_max", "K_nominal", "M",
+                 "P_max", "hold_cap", "mode", "zeta")
 
     def __init__(self, rig: RigConfig, controller: ControllerConfig, stop_damping: float,
                  hold_cap: float = math.inf) -> None:
@@ -125,15 +126,51 @@ class ImpedanceLaw:
             # both > 0 (passive, Table I), or a mixed cell explicitly allowed as unsafe: the
             # literal law (17)/(19) is applied either way.
             self.mode = MODE_PASSIVE
+        #: the range an impedance request is clamped to: the one the stability check verifies
+        #: (sea_hil.control.stability.operating_points): K up to K_nominal, D up to the largest
+        #: D that (19) commands (D_bar_nominal with modulation off)
+        self.K_max = self.K_nominal
+        self.D_max = (max_modulated_damping(self.K_nominal, self.E_max, self.P_max, self.D_bar_nominal)
+                      if self.mode is MODE_PASSIVE else self.D_bar_nominal)
 
-    def potential(self, e: float) -> float:
-        """Work (J) the rendered field can still do on the load from error ``e`` (rad) back to 0."""
+    def potential(self, e: float, K_nominal: float | None = None) -> float:
+        """Work (J) the rendered field can still do on the load from error ``e`` (rad) back to 0;
+        ``K_nominal`` (Nm/rad): an impedance request's K in the configured one's place."""
         x = abs(e)
+        K = self.K_nominal if K_nominal is None else K_nominal
         if self.mode is MODE_OFF:
-            return 0.5 * self.K_nominal * x * x
+            return 0.5 * K * x * x
         if self.mode is not MODE_PASSIVE:
             return 0.0  # dissipative: K = 0
-        return field_potential(x, self.K_nominal, self.E_max, self.hold_cap)
+        return field_potential(x, K, self.E_max, self.hold_cap)
+
+    def request_limits(self, K: float, D: float) -> tuple[float, float]:
+        """An impedance request's (K, D) clamped into the verified range: K in [0, K_max] (Nm/rad),
+        D in [D_bar(K) of (18), D_max] (Nm s/rad): no less damping than the configured ratio zeta
+        gives that K (the stability check's premise), no more than it verified."""
+        K = min(max(K, 0.0), self.K_max)
+        floor = nominal_damping(K, self.M, self.zeta)
+        return K, min(max(D, floor), max(self.D_max, floor))
+
+    def requested_gains(self, K_request: float, D_request: float, e: float, e_dot: float,
+                        stop: bool) -> tuple[float, float, float, bool, bool, str, float]:
+        """(K, D, D_bar, energy_limited, power_limited, mode, K_nominal) for an impedance request.
+
+        The request (clamped by :meth:`request_limits`) takes the nominal values' place: K_nominal
+        := the requested K in (17) (and the release-aware cap), D_bar := the requested D in (19).
+        The rendered K never exceeds the request; D is raised above it only by (19).  Stop and the
+        strictly dissipative mode ignore the request.  The last item is the K_nominal used.
+        """
+        if stop or self.mode is MODE_DISSIPATIVE:
+            return (*self.gains(e, e_dot, stop), 0.0)
+        K_nom, D_req = self.request_limits(K_request, D_request)
+        if self.mode is MODE_OFF:
+            return K_nom, D_req, D_req, False, False, MODE_OFF, K_nom
+        K, e_lim = limited_stiffness(e, K_nom, self.E_max)
+        if K * abs(e) > self.hold_cap:
+            K, e_lim = self.hold_cap / abs(e), True
+        D, p_lim = limited_damping(e, e_dot, K, D_req, self.P_max)
+        return K, D, D_req, e_lim, p_lim, MODE_PASSIVE, K_nom
 
     def gains(self, e: float, e_dot: float, stop: bool) -> tuple[float, float, float, bool, bool, str]:
         """(K, D, D_bar, energy_limited, power_limited, mode) for error e (rad), e_dot (rad/s)."""

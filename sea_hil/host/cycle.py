@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 from sea_hil.config.model import Config
 from sea_hil.control.controller import ControlOutput, SafetyController, Sample
@@ -19,7 +20,10 @@ from sea_hil.control.reference import REGULATION, Reference
 from sea_hil.host.link import Exchange
 from sea_hil.protocol.frames import AmpCommand, AmpState, EncoderFeedback
 from sea_hil.protocol.units import CountUnwrapper, EncoderScale
-from sea_hil.safety.supervisor import Decision, Observation, Supervisor
+from sea_hil.safety.supervisor import Decision, Observation, Reason, State, Supervisor
+
+if TYPE_CHECKING:
+    from sea_hil.host.policy import PolicyRunner
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,6 +64,9 @@ class ControlCycle:
         self.load = CountUnwrapper(counts_modulo)
         self._rejected_modulo = rejected_modulo
         self._rejected_baseline = 0
+        #: a user's policy (sea_hil.host.policy), called while RUNNING; None = the reference
+        self.policy: PolicyRunner | None = None
+        self._last_output: ControlOutput | None = None
 
     def take_counts(self, fb: EncoderFeedback) -> tuple[int, int]:
         """Unwrapped (motor, load) counts of a fresh sample (also during bring-up)."""
@@ -86,7 +93,11 @@ class ControlCycle:
         sample = Sample(t=t, motor_counts=motor, load_counts=load, valid=fb is not None,
                         reference=self.reference(t), latency=latency,
                         round_trip=exchange.round_trip if fb is not None else 0.0)
-        output = self.controller.step(sample, stop=decision.dissipative_stop)
+        late, fault, end = False, "", ""
+        if self.policy is None:
+            output = self.controller.step(sample, stop=decision.dissipative_stop)
+        else:
+            output, late, fault, end = self._policy_step(sample, exchange.cycle, decision)
         rejected_delta = 0
         if st is not None:
             rejected_delta = (st.rejected_commands - self._rejected_baseline) % self._rejected_modulo
@@ -102,12 +113,30 @@ class ControlCycle:
             amp_status_ok=st is not None,
             rejected_commands_delta=rejected_delta,
             emergency=health.emergency, bus_error=health.bus_error,
-            overrun=overrun, E_p=output.E_p, P_act=output.P_act, delivered=output.delivered,
+            overrun=overrun or late, E_p=output.E_p, P_act=output.P_act, delivered=output.delivered,
             available=output.available,
             power_excess=0.0 if math.isnan(output.power_excess) else output.power_excess,
             active=output.active,
             stalled=health.stalled)
-        return output, self.supervisor.step(obs)
+        decision = self.supervisor.step(obs)
+        if fault or (end and decision.state is State.RUNNING):  # the policy's error or end
+            stop = self.supervisor.trip(t_bringup, Reason.EXCEPTION if fault else Reason.END_OF_RUN,
+                                        fault or end)
+            decision = stop if stop.changed else decision
+        return output, decision
+
+    def _policy_step(self, sample: Sample, cycle: int,
+                     decision: Decision) -> tuple[ControlOutput, bool, str, str]:
+        """Estimate, the policy's request (while RUNNING; a stop overrides it), command."""
+        controller, runner = self.controller, self.policy
+        assert runner is not None
+        est = controller.estimate(sample)
+        request, late, fault, end = None, False, "", ""
+        if decision.state is State.RUNNING:
+            state = runner.state(sample.t, cycle, est, sample.valid, self._last_output, decision.state.value)
+            request, late, fault, end = runner(state)
+        output = self._last_output = controller.control(sample, est, request, stop=decision.dissipative_stop)
+        return output, late, fault, end
 
     @staticmethod
     def command(decision: Decision, output: ControlOutput | None, cycle: int) -> AmpCommand:

@@ -41,8 +41,8 @@ from typing import IO, Any
 import can
 
 from sea_hil.errors import LogError
-from sea_hil.log.contract import LOG_TOPIC, RX_TOPIC, TX_TOPIC
-from sea_hil.log.writer import EVENT, FRAME, RECORD, FrameData, LogSettings, RecordWriter
+from sea_hil.log.contract import LOG_TOPIC, RX_TOPIC, TX_TOPIC, TopicSpec
+from sea_hil.log.writer import EVENT, FRAME, RECORD, TOPIC, FrameData, LogSettings, RecordWriter
 
 _STOP = -1  # item kind: (STOP, drops by topic) ends the child
 _NICENESS = 10  # lower scheduling priority of the writer process
@@ -180,6 +180,10 @@ class ProcessMcapLogger:
     def event(self, log_time_ns: int, level: str, text: str, name: str = "sea-hil") -> bool:
         """Enqueue a ``/log`` entry."""
         return self._put((EVENT, LOG_TOPIC, log_time_ns, level, text, name), LOG_TOPIC)
+
+    def register_topic(self, topic: str, spec: TopicSpec) -> bool:
+        """Enqueue ``spec`` for ``topic``'s later records (a topic outside the contract)."""
+        return self._put((TOPIC, topic, 0, spec), topic)
 
     # -- lifecycle
 

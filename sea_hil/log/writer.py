@@ -79,7 +79,7 @@ from sea_hil.resources import DBC_PATH
 
 #: kinds of log items: (RECORD, topic, log_ns, publish_ns | None, record),
 #: (FRAME, topic, log_ns, direction, frame, channel, e2e), (EVENT, topic, log_ns, level, text, name)
-RECORD, FRAME, EVENT = 0, 1, 2
+RECORD, FRAME, EVENT, TOPIC = 0, 1, 2, 3  # TOPIC: a topic's spec, before its records (e.g. /user/...)
 
 
 class FrameData(NamedTuple):
@@ -234,6 +234,7 @@ class RecordWriter:
         self._live: LiveView | None = None
         self._checked: set[str] = set()  # schema names checked against the viewer's rules
         self._decoded_specs: dict[str, TopicSpec] = {}
+        self._topic_specs: dict[str, TopicSpec] = {}  # registered at run time (TOPIC items)
         self._bad_topics: set[str] = set()
         self._wall_flush = math.inf
         self._log_flush: float | None = None
@@ -300,7 +301,7 @@ class RecordWriter:
     def _handle(self, item: tuple[Any, ...]) -> None:
         kind, topic, log_time = item[0], item[1], item[2]
         if kind == RECORD:
-            spec = spec_for(topic)
+            spec = self._topic_specs.get(topic) or spec_for(topic)
             publish = item[3] if item[3] is not None else log_time
             self._write(topic, spec, log_time, publish, record_json(spec, item[4]))
         elif kind == FRAME:
@@ -322,6 +323,9 @@ class RecordWriter:
                     assert message is not None
                     dspec = self._decoded_specs[dtopic] = decoded_topic_spec(message)
                 self._write(dtopic, dspec, log_time, publish, plain_json(obj))
+        elif kind == TOPIC:
+            check_schema(item[3].schema, item[3].schema_name)
+            self._topic_specs[topic] = item[3]
         else:
             _, _, _, level, text, name = item
             self.event(log_time, level, text, name)
@@ -460,6 +464,10 @@ class McapLogger:
     def event(self, log_time_ns: int, level: str, text: str, name: str = "sea-hil") -> bool:
         """Enqueue a ``/log`` entry (level DEBUG/INFO/WARNING/ERROR/FATAL)."""
         return self._put((EVENT, LOG_TOPIC, log_time_ns, level, text, name), LOG_TOPIC)
+
+    def register_topic(self, topic: str, spec: TopicSpec) -> bool:
+        """Enqueue ``spec`` for ``topic``'s later records (a topic outside the contract)."""
+        return self._put((TOPIC, topic, 0, spec), topic)
 
     # -- counters
 
