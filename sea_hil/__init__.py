@@ -22,6 +22,7 @@ __version__ = "0.1.0"
 __all__ = [
     "End",
     "Impedance",
+    "Limits",
     "Reference",
     "Rig",
     "RigState",
@@ -32,14 +33,14 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:
-    from sea_hil.api import Rig, Summary, open_rig
+    from sea_hil.api import Limits, Rig, Summary, open_rig
     from sea_hil.control.command import End, Impedance, RigState, Torque
     from sea_hil.control.reference import Reference
     from sea_hil.errors import SeaHilError
 
 #: where each public name lives
 _HOME = {
-    "open_rig": "sea_hil.api", "Rig": "sea_hil.api", "Summary": "sea_hil.api",
+    "open_rig": "sea_hil.api", "Rig": "sea_hil.api", "Summary": "sea_hil.api", "Limits": "sea_hil.api",
     "RigState": "sea_hil.control.command", "Impedance": "sea_hil.control.command",
     "Torque": "sea_hil.control.command", "End": "sea_hil.control.command",
     "Reference": "sea_hil.control.reference", "SeaHilError": "sea_hil.errors",

@@ -67,7 +67,8 @@ class Summary:
     Measured by the host: ``peak_E_p`` (J), ``peak_P_act`` (W, the largest power into the load),
     ``peak_tau`` (Nm, |spring torque|), ``peak_current`` (A).  Ground truth of the built-in virtual
     rig (NaN on a real bus): ``true_peak_P_act`` (W), ``true_peak_spring_energy`` (J, the
-    physical spring's tau^2 / 2k), ``true_final_current`` (A, at the last sample).  The policy:
+    physical spring's tau^2 / 2k), ``true_peak_kinetic_energy`` (J, the load's M q_dot^2 / 2),
+    ``true_final_current`` (A, at the last sample).  The policy:
     ``policy_calls``, ``policy_errors`` (exceptions and invalid returns), ``policy_slow`` (calls
     over the budget, discarded), ``policy_holds`` (cycles that held the last request),
     ``first_policy_error`` (text), ``policy_time`` (s per call: p50, p99, p99.9, max; wall clock,
@@ -88,6 +89,7 @@ class Summary:
     peak_current: float
     true_peak_P_act: float
     true_peak_spring_energy: float
+    true_peak_kinetic_energy: float
     true_final_current: float
     policy_calls: int
     policy_errors: int
@@ -108,12 +110,30 @@ class Summary:
         return bool(self.ended) and not self.fault and not self.bringup_error
 
 
+@dataclass(frozen=True)
+class Limits:
+    """The limits in force on an open rig (SI units; :attr:`Rig.limits`, also in every RigState).
+
+    ``energy_max`` (J) and ``power_max`` (W): NaN with modulation off; ``K_max`` (Nm/rad) and
+    ``D_max`` (Nm s/rad): the range an Impedance request is clamped to; ``tau_max`` (Nm): the
+    largest tau* a Torque request is ever given (inf with modulation off).
+    """
+
+    modulation: str
+    energy_max: float
+    power_max: float
+    K_max: float
+    D_max: float
+    tau_max: float
+
+
 class _TruthPeaks:
     """Ground-truth peaks of the in-process rig (called on the rig's side at every sample)."""
 
-    def __init__(self, k: float) -> None:
+    def __init__(self, k: float, M: float) -> None:
         self.k = k
-        self.P_act = self.spring = -math.inf
+        self.M = M
+        self.P_act = self.spring = self.kinetic = -math.inf
         self.current = math.nan
 
     def __call__(self, truth: Truth) -> None:
@@ -122,6 +142,9 @@ class _TruthPeaks:
         spring = 0.5 * truth.tau * truth.tau / self.k
         if spring > self.spring:
             self.spring = spring
+        kinetic = 0.5 * self.M * truth.q_dot * truth.q_dot
+        if kinetic > self.kinetic:
+            self.kinetic = kinetic
         self.current = truth.current
 
 
@@ -143,6 +166,11 @@ class Rig:
         return self._session.config
 
     @property
+    def scenario(self) -> Scenario:
+        """The virtual rig's world (its hand, walls, pulses, faults; a real rig ignores it)."""
+        return self._session.scenario
+
+    @property
     def period(self) -> float:
         """The control period, s."""
         return self._session.config.rig.period
@@ -151,6 +179,20 @@ class Rig:
     def lockstep(self) -> bool:
         """True: simulated time, deterministic; False: real time."""
         return self._session.lockstep
+
+    @property
+    def limits(self) -> Limits:
+        """The limits in force (the configuration's, as the controller applies them)."""
+        driver = self._session.driver
+        assert driver is not None
+        controller = driver.cycle.controller
+        safety = self.config.controller.safety
+        modulated = safety.modulation.value != "off"
+        return Limits(modulation=safety.modulation.value,
+                      energy_max=safety.energy_max if modulated else math.nan,
+                      power_max=safety.power_max if modulated else math.nan,
+                      K_max=controller.impedance.K_max, D_max=controller.impedance.D_max,
+                      tau_max=controller.torque_filter.tau_max)
 
     # -- running
 
@@ -227,6 +269,7 @@ class Rig:
             peak_tau=peaks.get("tau", 0.0), peak_current=peaks.get("current", 0.0),
             true_peak_P_act=truth.P_act if truth is not None and run.cycles else nan,
             true_peak_spring_energy=truth.spring if truth is not None and run.cycles else nan,
+            true_peak_kinetic_energy=truth.kinetic if truth is not None and run.cycles else nan,
             true_final_current=truth.current if truth is not None else nan,
             policy_calls=runner.calls if runner else 0, policy_errors=runner.errors if runner else 0,
             policy_slow=runner.slow if runner else 0, policy_holds=runner.holds if runner else 0,
@@ -341,7 +384,8 @@ def open_rig(bus: str | BusSpec | None = None, *, config_dir: str | Path | None 
                                                   "real time")
     if log is not None and not isinstance(log, str | Path):
         raise ConfigError("open_rig", "log", f"{log!r}: expected a path or None")
-    truth = _TruthPeaks(config.rig.plant.spring_stiffness) if in_process else None
+    plant = config.rig.plant
+    truth = _TruthPeaks(plant.spring_stiffness, plant.load_inertia) if in_process else None
 
     def observe_truth(t: Truth) -> None:
         assert truth is not None
