@@ -25,7 +25,9 @@ This module is a thin shell: what decides torque or limits lives in ``sea_hil/co
 
 from __future__ import annotations
 
+import gc
 import math
+import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -219,8 +221,17 @@ class Rig:
                                "open the rig again for the next one")
         driver = session.driver
         assert driver is not None
-        self._runner = PolicyRunner(policy, session.config, driver.cycle.controller)
-        session.run(duration, self._runner)
+        # The policy's time: in lockstep the control thread's CPU time (a machine busy with other
+        # work, which pre-empts the thread, does not make a policy slow or a run's numbers differ),
+        # in real time the wall clock (a late command is late, whatever made it late).
+        self._runner = PolicyRunner(policy, session.config, driver.cycle.controller,
+                                    perf=time.thread_time if session.lockstep else time.perf_counter)
+        gc.collect()
+        gc.freeze()  # no collection of the script's objects inside a policy call (as in real time)
+        try:
+            session.run(duration, self._runner)
+        finally:
+            gc.unfreeze()
         if session.bringup_error:
             raise BringupError(session.bringup_error)
         return self.summary()

@@ -13,8 +13,10 @@ use and what the supervisor must hear:
   category-0 stop with reason EXCEPTION and a text that names the error and the cycle;
 * a call slower than the budget: its result is discarded (it never reaches the amplifier), the
   last request held, and the cycle counts as a loop overrun (``max_consecutive_overruns`` in a
-  row: the supervisor's category-1 stop LOOP_OVERRUN).  In lockstep the budget is the only
-  wall-clock reading that can change a run's numbers, and only for a policy really that slow;
+  row: the supervisor's category-1 stop LOOP_OVERRUN).  The clock is the caller's ``perf``:
+  :func:`sea_hil.open_rig` uses ``perf_counter`` in real time and the control thread's CPU time
+  (``thread_time``) in lockstep, so a lockstep run's numbers change only for a policy that really
+  computes that long, never because the machine pre-empted it;
 * :class:`~sea_hil.control.command.End`: the run ends normally (END_OF_RUN).
 
 No string is formatted and nothing is written on the normal path; records the policy logs go to
