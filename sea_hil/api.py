@@ -52,7 +52,6 @@ MODULATIONS: dict[str, tuple[str, ...]] = {
     "on": ("controller.safety.modulation=on",),
     "off": ("controller.safety.modulation=off",),
     "release-aware": ("controller.safety.modulation=release_aware",),
-    "release_aware": ("controller.safety.modulation=release_aware",),
     "dissipative": ("controller.safety.modulation=on", "controller.safety.energy_max=0",
                     "controller.safety.power_max=0"),
 }
@@ -379,10 +378,10 @@ def open_rig(bus: str | BusSpec | None = None, *, config_dir: str | Path | None 
                           f"{overrides!r}: expected a list of 'key.path=value' strings")
     extra = [o for name in profiles for o in profile_overrides(name, directory)] + list(overrides)
     if modulation is not None:
-        if modulation not in MODULATIONS:
-            raise ConfigError("open_rig", "modulation",
-                              f"{modulation!r} is not one of {sorted(set(MODULATIONS) - {'release_aware'})}")
-        extra += MODULATIONS[modulation]
+        name = modulation.replace("_", "-") if isinstance(modulation, str) else modulation
+        if name not in MODULATIONS:
+            raise ConfigError("open_rig", "modulation", f"{modulation!r} is not one of {sorted(MODULATIONS)}")
+        extra += MODULATIONS[name]
     config = load_config(directory, extra)
     world = _scenario(scenario, directory)
     spec = _bus_spec(bus, dict(bus_options or {}), config)

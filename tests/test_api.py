@@ -282,3 +282,30 @@ def test_the_package_exports_exactly_the_public_api():
         assert getattr(sea_hil, name) is not None
     with pytest.raises(AttributeError):
         sea_hil.Session  # noqa: B018
+
+
+def test_the_examples_in_docs_api_md_and_the_readme_run(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                        capsys: pytest.CaptureFixture[str]) -> None:
+    import re
+
+    root = Path(__file__).resolve().parent.parent
+    text = (root / "docs" / "api.md").read_text(encoding="utf-8")
+    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+    runnable = [b for b in blocks if "with sea_hil.open_rig(" in b]
+    assert len(runnable) == 2
+    readme = (root / "README.md").read_text(encoding="utf-8").split("## Your own experiment in 15 lines")[1]
+    fifteen = readme.split("```python\n")[1].split("```")[0]
+    assert len([line for line in fifteen.splitlines() if line.strip()]) <= 15
+    runnable.append(fifteen)
+    monkeypatch.chdir(tmp_path)
+    import sys
+    import types
+
+    for i, block in enumerate(runnable):
+        module = types.ModuleType(f"docs_api_{i}")  # a dataclass needs its module in sys.modules
+        monkeypatch.setitem(sys.modules, module.__name__, module)
+        exec(compile(block, "docs/api.md", "exec"), module.__dict__)
+    out = capsys.readouterr().out
+    assert "END_OF_RUN" in out and "schedule done" in out and "schedule.mcap" in out
+    for name in ("sine", "schedule", "mine"):
+        assert (tmp_path / "runs" / f"{name}.mcap").exists()

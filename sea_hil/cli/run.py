@@ -17,6 +17,7 @@ from datetime import datetime
 from pathlib import Path
 from typing import TextIO
 
+from sea_hil.api import MODULATIONS
 from sea_hil.cli import EXIT_BRINGUP, EXIT_OK, EXIT_SAFETY_STOP
 from sea_hil.cli.common import (
     add_bus_arg,
@@ -43,13 +44,7 @@ from sea_hil.resources import CONFIG_DIR
 from sea_hil.safety.supervisor import Reason
 from sea_hil.session import RunOptions, RunResult, run_session
 
-SAFETY_OVERRIDES = {
-    "on": ["controller.safety.modulation=on"],
-    "off": ["controller.safety.modulation=off"],
-    "release-aware": ["controller.safety.modulation=release_aware"],
-    "dissipative": ["controller.safety.modulation=on", "controller.safety.energy_max=0",
-                    "controller.safety.power_max=0"],
-}
+SAFETY_OVERRIDES = MODULATIONS  # --safety NAME: the API's modulation= presets
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
