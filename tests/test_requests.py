@@ -148,3 +148,102 @@ def test_no_request_and_the_samples_reference_as_a_request_are_the_same_command(
         out_b = b.control(sample, b.estimate(sample), ref)
         out_c = c.control(sample, c.estimate(sample), None)
         assert out_a == out_b == out_c
+
+
+# -- the policy runner, with a fake clock (no rig, no wall clock)
+
+class FakeClock:
+    """Read twice per call (before, after): each call takes ``cost`` s."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+        self.cost = 0.0
+        self._reads = 0
+
+    def __call__(self) -> float:
+        self._reads += 1
+        if self._reads % 2 == 0:
+            self.now += self.cost
+        return self.now
+
+
+def runner_with(policy, max_errors: int = 0):
+    from sea_hil.host.policy import PolicyRunner
+
+    config = load_config(overrides=[f"supervisor.policy.max_errors={max_errors}"])
+    clock = FakeClock()
+    return PolicyRunner(policy, config, SafetyController(config), perf=clock), clock
+
+
+def a_state(runner, t: float = 0.0):
+    from sea_hil.control.controller import Estimate
+
+    est = Estimate(q=0.1, q_dot=0.0, q_ddot=0.0, q_dddot=0.0, theta=0.1, theta_dot=0.0, tau=0.0,
+                   tau_dot=0.0, dt=None)
+    return runner.state(t, 7, est, True, None, "RUNNING")
+
+
+def test_the_runner_uses_a_valid_request_and_holds_it_at_rest():
+    runner, _ = runner_with(lambda s, t: Reference(q=1.0, q_dot=2.0))
+    assert runner(a_state(runner)) == (Reference(q=1.0, q_dot=2.0), False, "", "")
+    assert runner.last == Reference(q=1.0)
+
+
+def test_the_runner_discards_a_slow_call_and_reports_it_as_an_overrun():
+    runner, clock = runner_with(lambda s, t: Torque(1.0))
+    clock.cost = 2 * runner.budget
+    assert runner(a_state(runner)) == (None, True, "", "")  # nothing accepted yet: the scenario's q*
+    clock.cost = 0.5 * runner.budget
+    assert runner(a_state(runner))[0] == Torque(1.0)
+    assert runner.slow == 1 and runner.holds == 1 and len(runner.times) == 2
+
+
+def test_the_runner_holds_through_max_errors_then_stops():
+    answers = iter([Torque(0.1), Torque(math.nan), Torque(math.nan), Torque(math.nan)])
+    runner, _ = runner_with(lambda s, t: next(answers), max_errors=2)
+    assert runner(a_state(runner))[0] == Torque(0.1)
+    assert runner(a_state(runner))[:3] == (Torque(0.1), False, "")  # held
+    assert runner(a_state(runner))[:3] == (Torque(0.1), False, "")
+    _request, _slow, fault, _ = runner(a_state(runner, 0.25))
+    assert "tau = nan is not finite" in fault and "t = 0.250 s, cycle 7" in fault
+    assert runner.errors == 3 and runner.first_error.startswith("policy returned Torque")
+
+
+def test_the_runner_reports_an_end_and_refuses_what_is_not_callable():
+    runner, _ = runner_with(lambda s, t: End("done"))
+    assert runner(a_state(runner))[3] == "done"
+    with pytest.raises(TypeError, match="callable"):
+        runner_with(42)
+
+
+def test_a_user_topic_from_a_dataclass_within_the_viewers_rules():
+    import dataclasses
+
+    from sea_hil.log.user import user_topic
+    from sea_hil.log.viewer_rules import check_schema
+
+    @dataclasses.dataclass
+    class Row:
+        x: float
+        n: int
+        ok: bool
+        label: str
+
+    topic = user_topic("lab/row", Row)
+    assert topic.topic == "/user/lab/row"
+    check_schema(topic.spec.schema, topic.spec.schema_name)
+    props = topic.spec.schema["properties"]
+    assert [props[f]["type"] for f in ("x", "n", "ok", "label")] == ["number", "integer", "boolean", "string"]
+    assert "May be null" in props["x"]["description"]
+    assert topic.values(Row(1.0, 2, True, "a")) == {"x": 1.0, "n": 2, "ok": True, "label": "a"}
+    with pytest.raises(ValueError, match="user log name"):
+        user_topic("has space", Row)
+    with pytest.raises(TypeError, match="dataclass"):
+        user_topic("plain", dict)
+
+    @dataclasses.dataclass
+    class Nested:
+        inner: Row
+
+    with pytest.raises(TypeError, match="Nested"):  # a dataclass field: not a JSON scalar
+        user_topic("nested", Nested)
