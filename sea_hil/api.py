@@ -134,6 +134,10 @@ class _TruthPeaks:
     def __init__(self, k: float, M: float) -> None:
         self.k = k
         self.M = M
+        self.reset()
+
+    def reset(self) -> None:
+        """A new run's peaks."""
         self.P_act = self.spring = self.kinetic = -math.inf
         self.current = math.nan
 
@@ -203,8 +207,9 @@ class Rig:
         :class:`~sea_hil.control.command.End`, an operator stop (:meth:`stop`) or a safety stop.
 
         ``state`` is a :class:`~sea_hil.control.command.RigState`, ``t`` (s) the time since the run
-        started.  One run per :func:`open_rig`.  Returns :meth:`summary`; a failed bring-up (real
-        time: it runs here) raises :class:`~sea_hil.errors.BringupError`.
+        started.  Each later run brings the rig up again first (the virtual rig's world starts
+        again; the log holds every run).  Returns :meth:`summary` of this run; a failed bring-up
+        raises :class:`~sea_hil.errors.BringupError`.
         """
         if not callable(policy):
             raise TypeError(f"Rig.run: policy must be callable as policy(state, t), got "
@@ -215,9 +220,6 @@ class Rig:
         session = self._session
         if self._closed:
             raise RuntimeError("Rig.run: the rig is closed (leave run() inside the with block)")
-        if session.runs:
-            raise RuntimeError("Rig.run: one run per open_rig(); the supervisor is SAFE after a run, "
-                               "open the rig again for the next one")
         driver = session.driver
         assert driver is not None
         # The policy's time: in lockstep the control thread's CPU time (a machine busy with other
@@ -225,6 +227,8 @@ class Rig:
         # in real time the wall clock (a late command is late, whatever made it late).
         self._runner = PolicyRunner(policy, session.config, driver.cycle.controller,
                                     perf=time.thread_time if session.lockstep else time.perf_counter)
+        if self._truth is not None:
+            self._truth.reset()
         gc.collect()
         gc.freeze()  # no collection of the script's objects inside a policy call (as in real time)
         try:

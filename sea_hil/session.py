@@ -135,7 +135,7 @@ def run_session(config: Config, scenario: Scenario, options: RunOptions) -> RunR
 
 
 class Session:
-    """One run's resources and the guaranteed shutdown order, as a context manager.
+    """A rig's resources for one or more runs and the guaranteed shutdown order, as a context manager.
 
     ``__enter__`` builds the buses, the log, the virtual rig (in-process runs) and the driver and
     brings the rig up (or :meth:`run` does; a failed bring-up is kept in :attr:`bringup_error`,
@@ -279,13 +279,14 @@ class Session:
         """Run the control loop for ``duration`` s (None: the scenario's), with ``policy`` if given,
         until it ends, the operator stops it or the supervisor does; the run's summary.
 
-        One run per session (a second one raises RuntimeError); after a failed bring-up nothing
-        runs and the (empty) summary is returned.
+        A later run brings the rig up again first (the supervisor reset from SAFE, the controller
+        reset; the virtual rig starts its world again at the bring-up's Configure); after a failed
+        bring-up nothing runs and the (empty) summary is returned.
         """
-        if self.runs:
-            raise RuntimeError("a session runs once: the supervisor is SAFE after its run; open a new one")
         if self._closed or self.driver is None:
             raise RuntimeError("the session is closed")
+        if self.runs and not self.bringup_error:
+            self._prepare_next_run()
         self.runs += 1
         if not self.bring_up():
             return self.summary
@@ -293,6 +294,16 @@ class Session:
         self.summary = _run_in_thread(self.driver, self.scenario.duration if duration is None else duration,
                                       self.options.stop or StopRequest())
         return self.summary
+
+    def _prepare_next_run(self) -> None:
+        """After a run: SAFE -> BRINGUP (explicit reset), a fresh controller, bring-up on next."""
+        driver = self.driver
+        assert driver is not None
+        driver.supervisor.reset(driver.clock.now() - driver.link.t0, cause_gone=True)
+        driver.cycle.controller.reset()
+        driver.cycle.policy = None
+        self.brought_up = False
+        self.summary = RunSummary()
 
     def close(self) -> RunResult:
         """Shut down in the guaranteed order (idempotent); the session's :class:`RunResult`."""

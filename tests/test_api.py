@@ -254,17 +254,29 @@ def test_bad_config_values_and_unknown_arguments_are_refused():
         sea_hil.open_rig(buss="virtual:x")  # type: ignore[call-arg]
 
 
-def test_run_arguments_and_one_run_per_rig(tmp_path: Path):
-    with sea_hil.open_rig(log=tmp_path / "twice.mcap") as rig:
+def test_run_arguments_and_runs_one_after_another(tmp_path: Path):
+    starts = []
+
+    def policy(state: RigState, t: float):
+        if t == 0.0:
+            starts.append(state.q)
+        return 1 / 0 if len(starts) == 2 else Reference(q=0.2)
+
+    with sea_hil.open_rig(scenario="free-release", log=tmp_path / "runs.mcap") as rig:
         with pytest.raises(TypeError, match="callable"):
             rig.run(42)  # type: ignore[arg-type]
         with pytest.raises(ConfigError, match="duration"):
-            rig.run(lambda s, t: None, duration=-1.0)
-        rig.run(lambda s, t: None, duration=0.1)
-        with pytest.raises(RuntimeError, match="one run per open_rig"):
-            rig.run(lambda s, t: None, duration=0.1)
-    assert rig.summary().log_path == tmp_path / "twice.mcap"
-    ended_disabled_with_a_complete_log(tmp_path / "twice.mcap")
+            rig.run(policy, duration=-1.0)
+        first = rig.run(policy, duration=0.3)
+        second = rig.run(policy, duration=0.3)  # raises at once: EXCEPTION
+        third = rig.run(policy, duration=0.3)  # brought up again after the error stop
+    assert (first.ended, second.ended, third.ended) == ("END_OF_RUN", "EXCEPTION", "END_OF_RUN")
+    assert first.cycles == third.cycles == 60 and second.cycles == 1
+    assert starts[0] == starts[2]  # the world started again at each bring-up
+    assert rig.summary().log_path == tmp_path / "runs.mcap"
+    ended_disabled_with_a_complete_log(tmp_path / "runs.mcap")
+    states = [t["to"] for t in analyse(tmp_path / "runs.mcap").transitions]
+    assert states.count("RUNNING") == 3 and states.count("SAFE") == 3
 
 
 def test_an_exception_in_the_script_shuts_the_rig_down(tmp_path: Path):
