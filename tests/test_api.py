@@ -80,19 +80,18 @@ def random_policy(seed: int):
 @pytest.mark.parametrize("seed", [1, 2])
 def test_random_and_maximal_requests_never_reach_the_amplifier_beyond_the_limits(tmp_path: Path, seed: int):
     rec = Recorder()
-    log = tmp_path / "random.mcap" if seed == 1 else None  # one log is enough (each takes a process)
+    log = tmp_path / "random.mcap"
     with sea_hil.open_rig(log=log, **rec.kwargs()) as rig:
         summary = rig.run(random_policy(seed), duration=2.0)
     assert_commands_within_limits(rig, rec.outputs)
     assert summary.policy_errors == 0 and summary.policy_calls > 0
     assert summary.true_final_current == 0.0
-    if log is not None:
-        ended_disabled_with_a_complete_log(log)
+    ended_disabled_with_a_complete_log(log)
 
 
-def test_maximal_torque_requests_keep_the_true_energy_and_power_within_the_limits():
+def test_maximal_torque_requests_keep_the_true_energy_and_power_within_the_limits(tmp_path: Path):
     rec = Recorder()
-    with sea_hil.open_rig(**rec.kwargs()) as rig:
+    with sea_hil.open_rig(log=tmp_path / "max.mcap", **rec.kwargs()) as rig:
         summary = rig.run(lambda state, t: Torque(1e9 if math.sin(4 * math.pi * t) > 0 else -1e9),
                           duration=3.0)
     assert summary.ok
@@ -105,6 +104,8 @@ def test_maximal_torque_requests_keep_the_true_energy_and_power_within_the_limit
     worst = max(sum(excess[i:i + n]) for i in range(len(excess) - n))
     assert worst <= sup.energy_margin * limits.power_max * sup.power_excess_window
     assert_commands_within_limits(rig, rec.outputs)
+    assert summary.true_final_current == 0.0
+    ended_disabled_with_a_complete_log(tmp_path / "max.mcap")
 
 
 @pytest.mark.parametrize(("bad", "words"), [
@@ -119,7 +120,7 @@ def test_a_policy_error_stops_with_exception_category_0_and_never_reaches_the_am
     def policy(state: RigState, t: float):
         return bad(state, t) if t >= 0.5 else Reference(q=0.2)
 
-    log = tmp_path / "bad.mcap" if "nan" in words else None
+    log = tmp_path / "bad.mcap"
     with sea_hil.open_rig(log=log, **rec.kwargs()) as rig:
         summary = rig.run(policy, duration=2.0)
     assert summary.ended == "EXCEPTION" and summary.stop_category == 0 and summary.fault
@@ -129,8 +130,7 @@ def test_a_policy_error_stops_with_exception_category_0_and_never_reaches_the_am
     assert_commands_within_limits(rig, rec.outputs)
     assert all(out.mode != "torque" for out in rec.outputs)
     assert summary.true_final_current == 0.0
-    if log is not None:
-        ended_disabled_with_a_complete_log(log)
+    ended_disabled_with_a_complete_log(log)
 
 
 def test_errors_up_to_max_errors_in_a_row_hold_the_last_request():
@@ -149,7 +149,7 @@ def test_errors_up_to_max_errors_in_a_row_hold_the_last_request():
     assert summary.cycles == 43  # three in a row were held; the fourth (the 43rd call) stopped the run
 
 
-def test_a_slow_policy_is_discarded_counted_as_overruns_and_stopped_with_category_1():
+def test_a_slow_policy_is_discarded_counted_as_overruns_and_stopped_with_category_1(tmp_path: Path):
     rec = Recorder()
 
     def policy(state: RigState, t: float):
@@ -160,7 +160,7 @@ def test_a_slow_policy_is_discarded_counted_as_overruns_and_stopped_with_categor
             return Torque(1e9)  # too late: never applied
         return Reference(q=0.2)
 
-    with sea_hil.open_rig(**rec.kwargs()) as rig:
+    with sea_hil.open_rig(log=tmp_path / "slow.mcap", **rec.kwargs()) as rig:
         summary = rig.run(policy, duration=2.0)
     max_overruns = rig.config.supervisor.max_consecutive_overruns
     assert summary.ended == "LOOP_OVERRUN" and summary.stop_category == 1
@@ -168,6 +168,8 @@ def test_a_slow_policy_is_discarded_counted_as_overruns_and_stopped_with_categor
     assert all(out.mode != "torque" for out in rec.outputs)
     stopping = [out for out in rec.outputs if out.t > 0.5 + max_overruns * rig.period]
     assert stopping and all(out.mode == "stop" for out in stopping)  # the supervisor overrides
+    assert summary.true_final_current == 0.0
+    ended_disabled_with_a_complete_log(tmp_path / "slow.mcap")
 
 
 def test_the_policy_ends_the_run_normally_and_none_holds():
