@@ -66,7 +66,9 @@ def random_policy(seed: int):
         kind = rng.randrange(5)
         big = 10.0 ** rng.uniform(-3, 3)
         if kind == 0:
-            return Reference(q=rng.uniform(-1, 1) * big, q_dot=rng.uniform(-1, 1) * big)
+            return Reference(q=rng.uniform(-1, 1) * big, q_dot=rng.uniform(-1, 1) * big,
+                             q_ddot=rng.uniform(-1, 1) * big ** 2, q_dddot=rng.uniform(-1, 1) * big ** 3,
+                             q_ddddot=rng.uniform(-1, 1) * big ** 4)
         if kind == 1:
             return Impedance(K=big, D=rng.uniform(0, 1) * big, q=rng.uniform(-5, 5))
         if kind == 2:
@@ -89,11 +91,36 @@ def test_random_and_maximal_requests_never_reach_the_amplifier_beyond_the_limits
     ended_disabled_with_a_complete_log(log)
 
 
+def maximal_torque(state: RigState, t: float) -> Torque:
+    return Torque(1e9 if math.sin(4 * math.pi * t) > 0 else -1e9)
+
+
+def maximal_reference(state: RigState, t: float) -> Reference:
+    """q* standing still at 0 with absurd derivatives: the feed-forward of eq. (8) is no escape."""
+    sign = 1.0 if math.sin(4 * math.pi * t) > 0 else -1.0
+    return Reference(q=0.0, q_dot=sign * 1e6, q_ddot=sign * 1e12, q_dddot=sign * 1e18, q_ddddot=1e24)
+
+
+def test_a_reference_with_absurd_derivatives_keeps_the_true_energies_within_e_max(tmp_path: Path):
+    rec = Recorder()
+    with sea_hil.open_rig(log=tmp_path / "ref.mcap", **rec.kwargs()) as rig:
+        summary = rig.run(maximal_reference, duration=3.0)
+    assert summary.ok
+    assert summary.true_peak_spring_energy <= rig.limits.energy_max
+    assert summary.true_peak_kinetic_energy <= rig.limits.energy_max
+    assert_commands_within_limits(rig, rec.outputs)
+    ended_disabled_with_a_complete_log(tmp_path / "ref.mcap")
+    # The paper's law bounds the power released relative to q* (eq. 19), not the work of q*'s own
+    # motion (tracking); with the release-aware law the supervisor's power check stops such a run.
+    with sea_hil.open_rig(modulation="release-aware") as rig:
+        aware = rig.run(maximal_reference, duration=3.0)
+    assert aware.ended == "POWER_LIMIT" and aware.stop_category == 1
+
+
 def test_maximal_torque_requests_keep_the_true_energy_and_power_within_the_limits(tmp_path: Path):
     rec = Recorder()
     with sea_hil.open_rig(log=tmp_path / "max.mcap", **rec.kwargs()) as rig:
-        summary = rig.run(lambda state, t: Torque(1e9 if math.sin(4 * math.pi * t) > 0 else -1e9),
-                          duration=3.0)
+        summary = rig.run(maximal_torque, duration=3.0)
     assert summary.ok
     limits, sup = rig.limits, rig.config.supervisor
     assert summary.true_peak_spring_energy <= limits.energy_max

@@ -247,3 +247,22 @@ def test_a_user_topic_from_a_dataclass_within_the_viewers_rules():
 
     with pytest.raises(TypeError, match="Nested"):  # a dataclass field: not a JSON scalar
         user_topic("nested", Nested)
+
+
+def test_a_policys_reference_is_bounded_in_speed_feed_forward_and_what_its_derivatives_add():
+    from sea_hil.control.command import limit_reference
+
+    speed = math.sqrt(2 * E_MAX / M)
+    out = limit_reference(Reference(q=5.0, q_dot=1e3, q_ddot=-1e6, q_dddot=7.0), M, speed, CAP)
+    assert out == Reference(q=5.0, q_dot=speed, q_ddot=-CAP / M, q_dddot=7.0)
+    calm = Reference(q=0.5, q_dot=1.0, q_ddot=2.0, q_dddot=3.0, q_ddddot=4.0)
+    assert limit_reference(calm, M, speed, CAP) == calm
+
+    wild = Reference(q=0.0, q_dot=0.0, q_ddot=1e9, q_dddot=1e12, q_ddddot=1e15)
+    a, b = SafetyController(CONFIG), SafetyController(CONFIG)
+    for n in range(20):
+        sample = Sample(t=n * h, motor_counts=0, load_counts=0)
+        out_wild = a.control(sample, a.estimate(sample), wild)
+        out_rest = b.control(sample, b.estimate(sample), Reference(q=0.0))
+        assert abs(out_wild.tau_m - out_rest.tau_m) <= a.torque_filter.tau_max * (1 + 1e-9) + 1e-12
+        assert abs(out_wild.tau_ref - out_rest.tau_ref) <= a.torque_filter.tau_max * (1 + 1e-9)

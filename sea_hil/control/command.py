@@ -144,6 +144,28 @@ def check_request(value: object) -> str:
     return ""
 
 
+def _clamp(x: float, limit: float) -> float:
+    return limit if x > limit else (-limit if x < -limit else x)
+
+
+def limit_reference(ref: Reference, M: float, speed_max: float, tau_max: float) -> Reference:
+    """A policy's q* with its speed and inertial feed-forward bounded (SI units): the modulation
+    (16)-(19) acts on the error e = q* - q, not on how fast q* moves nor on the feed-forward
+    ``M q*_dd`` of eq. (8).
+
+    * ``|q*_dot| <= speed_max``: a load that follows q* has at most the kinetic energy
+      ``M speed_max^2 / 2`` (the controller uses ``sqrt(2 E_max / M)``: what a collision can then
+      receive is E_max, as (17) bounds E_p);
+    * ``M |q*_dd| <= tau_max``: the inertial feed-forward is a torque like a Torque request, held
+      to the same cap (the controller also holds it to the power rule at the load's speed, and
+      the motor torque all of q*'s derivatives add to the same cap).
+
+    q* itself and its higher derivatives are not changed here.
+    """
+    return Reference(q=ref.q, q_dot=_clamp(ref.q_dot, speed_max), q_ddot=_clamp(ref.q_ddot, tau_max / M),
+                     q_dddot=ref.q_dddot, q_ddddot=ref.q_ddddot)
+
+
 def held(request: Request | None) -> Request | None:
     """What holding ``request`` means from the next cycle on: the same set point, at rest
     (q*'s derivatives 0), or the same torque request."""

@@ -17,13 +17,13 @@ from dataclasses import dataclass
 
 from sea_hil.config.model import Config, LoadAcceleration, SafetyMode
 from sea_hil.config.scenario import Scenario
-from sea_hil.control.command import Impedance, Request, Torque
+from sea_hil.control.command import Impedance, Request, Torque, limit_reference
 from sea_hil.control.estimator import StateEstimator
 from sea_hil.control.impedance import MODE_REFLEX, MODE_TORQUE, ImpedanceLaw, virtual_energy
 from sea_hil.control.reference import REGULATION, Reference, ReferenceTrajectory
 from sea_hil.control.release import ReleaseReflex, hold_torque_cap
 from sea_hil.control.stability import check_stability
-from sea_hil.control.torque_filter import TorqueFilter
+from sea_hil.control.torque_filter import TorqueFilter, power_limited_torque
 from sea_hil.control.torque_loop import TorqueController
 from sea_hil.safety.energy_monitor import ACTIVE, EnergyMonitor, LimitMonitor, storage
 from sea_hil.safety.release_bound import ReleaseModel, largest_feasible_hold
@@ -141,9 +141,38 @@ class SafetyController:
                                           ctrl.safety.power_max, cap, on=modulated)
         self._unload_kp = ctrl.safety.release.reflex_kp
         self._unload_kd = ctrl.safety.release.reflex_kd
+        #: a policy's reference: its speed and feed-forward bounds (command.limit_reference)
+        self.reference_speed_max = (math.sqrt(2.0 * ctrl.safety.energy_max / self._M) if modulated
+                                    else math.inf)
+        self._reference_speed = 0.0  # rad/s, the last policy reference's q*_dot (as limited)
+        self._horizon = horizon
+
         self._last_valid_t: float | None = None  # s, time of the last valid sample
         self._tau_m_applied = 0.0  # command of the previous cycle (Nm)
         self._tau_m_before = 0.0  # command of the cycle before that (Nm)
+
+    def _limit_reference(self, ref: Reference, q_dot: float) -> Reference:
+        """A policy's reference within :func:`~sea_hil.control.command.limit_reference`, its
+        feed-forward ``M q*_dd`` also held to the torque filter's power rule at load speed ``q_dot``
+        (rad/s) while it pushes the load (modulated only)."""
+        tf = self.torque_filter
+        if not tf.on:
+            return ref
+        M = self._M
+        ref = limit_reference(ref, M, self.reference_speed_max, tf.tau_max)
+        # q*_dot no faster than the feed-forward's cap lets the load follow: |change| <= tau_max / M h
+        step = tf.tau_max / M * self._period
+        last = self._reference_speed
+        if ref.q_dot > last + step or ref.q_dot < last - step:
+            ref = Reference(ref.q, last + math.copysign(step, ref.q_dot - last), ref.q_ddot, ref.q_dddot,
+                            ref.q_ddddot)
+        self._reference_speed = ref.q_dot
+        push = M * ref.q_ddot
+        if push * q_dot >= 0.0 and push != 0.0:
+            most = power_limited_torque(q_dot, tf.power_max, self._horizon, M)
+            if abs(push) > most:
+                ref = Reference(ref.q, ref.q_dot, math.copysign(most, push) / M, ref.q_dddot, ref.q_ddddot)
+        return ref
 
     def _old_share(self, latency: float) -> float:
         """Share of the period just ended during which the older command still acted.
@@ -166,6 +195,7 @@ class SafetyController:
             self.reflex.reset()
         self.limits.reset()
         self.torque_filter.reset()
+        self._reference_speed = 0.0
         self._tau_m_applied = self._tau_m_before = 0.0
         self._last_valid_t = None
 
@@ -202,12 +232,13 @@ class SafetyController:
         torque_request: Torque | None = None
         impedance_request: Impedance | None = None
         K_field: float | None = None  # an impedance request's K in the field's potential
+        policy_reference = isinstance(request, Reference | Impedance)  # q* from a policy: bounded
         if stop or request is None:
             ref = REGULATION if stop else sample.reference
         elif isinstance(request, Reference):
-            ref = request
+            ref = self._limit_reference(request, q_dot)
         elif isinstance(request, Impedance):
-            impedance_request, ref = request, request.reference
+            impedance_request, ref = request, self._limit_reference(request.reference, q_dot)
         else:
             torque_request, ref = request, Reference(q=q)  # no set point: e = 0
         q_ddot = estimate.q_ddot
@@ -250,6 +281,14 @@ class SafetyController:
             tau_ref, tau_ff, tau_m_req = self.torque.command(
                 K, D, e, e_dot, e_ddot, e_dddot, q_ddot, tau, tau_dot,
                 ref.q_ddot, ref.q_dddot, ref.q_ddddot, self._M)
+            if policy_reference and self.torque_filter.on and not stop:
+                # a policy's q*_dd .. q*^(4) add at most the hold cap to the motor torque (9), (11)
+                base = self.torque.command(K, D, e, e_dot, -q_ddot, -q_dddot, q_ddot, tau, tau_dot,
+                                           0.0, 0.0, 0.0, self._M)[2]
+                cap = self.torque_filter.tau_max
+                extra = tau_m_req - base
+                if extra > cap or extra < -cap:
+                    tau_m_req = base + math.copysign(cap, extra)
         current, tau_m, saturated = self.torque.current(tau_m_req)
 
         applied = self._tau_m_applied + self._old_share(sample.latency) * (
