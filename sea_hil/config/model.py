@@ -286,6 +286,22 @@ class ControllerConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
+class PolicyConfig:
+    """A user's policy (``sea_hil.open_rig(...).run(policy)``): its time budget and errors."""
+
+    budget: float = param(
+        0.3, unit="periods", gt=0.0, le=1.0,
+        doc="the policy may take this share of a control period (perf_counter); a slower call's result "
+            "is discarded, the last safe request held, and the cycle counts as a loop overrun "
+            "(max_consecutive_overruns of them: category 1 stop LOOP_OVERRUN)")
+    max_errors: int = param(
+        0, ge=0, le=1000,
+        doc="consecutive policy errors (an exception, or a return that is no valid request: wrong type, "
+            "NaN, negative K or D) held with the last safe request before the category 0 stop "
+            "EXCEPTION; 0 = the first error stops")
+
+
+@dataclass(frozen=True, kw_only=True)
 class SupervisorConfig:
     """``configs/supervisor.yaml``: host-side watchdogs and stop behaviour."""
 
@@ -320,12 +336,21 @@ class SupervisorConfig:
                                          doc="momentum residual allowed over the window, plus friction")
     model_check_relative: float = param(unit="-", ge=0.0, le=1.0,
                                         doc="plus this share of the net torque impulse (Kt, B uncertainty)")
+    max_error_frames: int = param(
+        10, ge=0, le=100_000,
+        doc="CAN error frames tolerated within error_frame_window; one more: category 0 (a real bus sees "
+            "the odd error frame); error-passive or bus-off stops at once")
+    error_frame_window: float = param(1.0, unit="s", gt=0.0, le=600.0, doc="window of max_error_frames")
+    max_clock_drift: float = param(
+        0.02, unit="-", gt=0.0, le=0.5,
+        doc="a node's clock (heartbeat Uptime) may run this share off the host's; more: category 0")
     bringup_timeout: float = param(unit="s", gt=0.0, le=60.0, doc="wait for each bring-up step")
     user_stop_category: int = param(ge=0, le=1, doc=(
         "stop category of an operator stop (Ctrl-C, SIGTERM, a script's stop): 0 = torque off at once; "
         "1 = damping only for category1_duration, then torque off"))
     post_stop_observation: float = param(unit="s", ge=0.0, le=60.0,
                                          doc="Sync with torque off after a stop: the log shows its effect")
+    policy: PolicyConfig = param(doc="a user's policy run through the Python API (docs/api.md)")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -79,7 +79,7 @@ from sea_hil.resources import DBC_PATH
 
 #: kinds of log items: (RECORD, topic, log_ns, publish_ns | None, record),
 #: (FRAME, topic, log_ns, direction, frame, channel, e2e), (EVENT, topic, log_ns, level, text, name)
-RECORD, FRAME, EVENT = 0, 1, 2
+RECORD, FRAME, EVENT, TOPIC = 0, 1, 2, 3  # TOPIC: a topic's spec, before its records (e.g. /user/...)
 
 
 class FrameData(NamedTuple):
@@ -152,6 +152,26 @@ class LogSettings:
             raise ValueError(f"flush_interval must be > 0 s, got {self.flush_interval}")
 
 
+def rename_no_overwrite(src: Path, dst: Path) -> None:
+    """Rename ``src`` to ``dst`` unless ``dst`` exists (:class:`LogError`; ``src`` stays).
+
+    A hard link then an unlink: atomic, and it fails instead of replacing a file that appeared
+    meanwhile (``os.replace`` would overwrite it).  Where hard links are not supported, a check
+    and ``os.rename``.
+    """
+    try:
+        os.link(src, dst)
+    except FileExistsError:
+        raise LogError(f"{dst}: appeared while this log was written; nothing overwrites a log, so this "
+                       f"one stays as {src}") from None
+    except OSError:  # no hard links on this file system
+        if dst.exists():
+            raise LogError(f"{dst}: exists; nothing overwrites a log, so this one stays as {src}") from None
+        os.rename(src, dst)
+        return
+    os.unlink(src)
+
+
 class _McapFile:
     """The file side of a :class:`RecordWriter`: ``<name>.mcap.part``, chunks, summary, rename.
 
@@ -165,7 +185,15 @@ class _McapFile:
 
         self.path = path
         self.part_path = part_path(path)
-        self._file = open(self.part_path, "wb")  # noqa: SIM115 -- closed by finish()/abort()
+        if path.exists():
+            raise LogError(f"{path}: a log of that name exists; nothing overwrites a log (choose another)")
+        try:
+            self._file = open(self.part_path, "xb")  # noqa: SIM115 -- closed by finish()/abort()
+        except FileExistsError:
+            raise LogError(f"{self.part_path}: exists (another run is writing it, or crashed: "
+                           "'sea-hil recover' it); nothing overwrites a log") from None
+        except IsADirectoryError:
+            raise LogError(f"{self.part_path}: is a folder") from None
         self._writer = Writer(self._file, chunk_size=settings.chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile="", library=f"sea-hil {__version__}")
         self._schemas: dict[str, int] = {}
@@ -204,7 +232,7 @@ class _McapFile:
         self._file.flush()
         os.fsync(self._file.fileno())
         self._file.close()
-        os.replace(self.part_path, self.path)
+        rename_no_overwrite(self.part_path, self.path)
 
     def abort(self) -> None:
         """After a writer failure: keep what is on disk for ``sea-hil recover``."""
@@ -234,6 +262,7 @@ class RecordWriter:
         self._live: LiveView | None = None
         self._checked: set[str] = set()  # schema names checked against the viewer's rules
         self._decoded_specs: dict[str, TopicSpec] = {}
+        self._topic_specs: dict[str, TopicSpec] = {}  # registered at run time (TOPIC items)
         self._bad_topics: set[str] = set()
         self._wall_flush = math.inf
         self._log_flush: float | None = None
@@ -300,7 +329,7 @@ class RecordWriter:
     def _handle(self, item: tuple[Any, ...]) -> None:
         kind, topic, log_time = item[0], item[1], item[2]
         if kind == RECORD:
-            spec = spec_for(topic)
+            spec = self._topic_specs.get(topic) or spec_for(topic)
             publish = item[3] if item[3] is not None else log_time
             self._write(topic, spec, log_time, publish, record_json(spec, item[4]))
         elif kind == FRAME:
@@ -322,6 +351,9 @@ class RecordWriter:
                     assert message is not None
                     dspec = self._decoded_specs[dtopic] = decoded_topic_spec(message)
                 self._write(dtopic, dspec, log_time, publish, plain_json(obj))
+        elif kind == TOPIC:
+            check_schema(item[3].schema, item[3].schema_name)
+            self._topic_specs[topic] = item[3]
         else:
             _, _, _, level, text, name = item
             self.event(log_time, level, text, name)
@@ -460,6 +492,10 @@ class McapLogger:
     def event(self, log_time_ns: int, level: str, text: str, name: str = "sea-hil") -> bool:
         """Enqueue a ``/log`` entry (level DEBUG/INFO/WARNING/ERROR/FATAL)."""
         return self._put((EVENT, LOG_TOPIC, log_time_ns, level, text, name), LOG_TOPIC)
+
+    def register_topic(self, topic: str, spec: TopicSpec) -> bool:
+        """Enqueue ``spec`` for ``topic``'s later records (a topic outside the contract)."""
+        return self._put((TOPIC, topic, 0, spec), topic)
 
     # -- counters
 
