@@ -271,6 +271,7 @@ def test_an_operator_stop_takes_the_configured_category(config, category):
 #: or the link to it cannot be trusted; a controlled stop when the control itself misbehaves.
 CATEGORY_0 = {Reason.FEEDBACK_LOST, Reason.ENCODER_ERROR, Reason.IMPLAUSIBLE_ENCODER_STEP,
               Reason.IMPLAUSIBLE_TORQUE, Reason.MOMENTUM_MISMATCH, Reason.HEARTBEAT_LOST,
+              Reason.NODE_STATE, Reason.DUPLICATE_NODE,
               Reason.AMPLIFIER_FAULT, Reason.AMPLIFIER_REJECTED_COMMANDS, Reason.AMPLIFIER_NOT_ENABLED,
               Reason.EMERGENCY, Reason.BUS_ERROR, Reason.STALL, Reason.EXCEPTION}
 CATEGORY_1 = {Reason.LOOP_OVERRUN, Reason.ENERGY_LIMIT, Reason.POWER_LIMIT, Reason.ACTIVE_BEHAVIOUR}
