@@ -484,3 +484,69 @@ def test_the_stop_names_the_encoder_that_jumped(config):
     sup.step(Observation(t=dt))
     d = sup.step(Observation(t=2 * dt, q=limit, theta=1.5 * limit))
     assert d.reason is Reason.IMPLAUSIBLE_ENCODER_STEP and "motor encoder" in d.text
+
+
+def test_a_failed_bring_up_is_safe_without_a_stop_category(config):
+    sup = Supervisor(config, HEARTBEAT)
+    sup.start_bringup(0.0)
+    d = sup.bringup_failed(0.5, "amplifier did not answer Configure")
+    assert (d.state, d.reason, d.text, d.stop_category, d.changed, d.torque_enabled) == (
+        State.SAFE, Reason.BRINGUP_FAILED, "amplifier did not answer Configure", None, True, False)
+    sup = running(config)
+    sup.trip(0.1, Reason.LOOP_OVERRUN, "overruns")
+    sup.torque_off_now(0.2, "now")
+    sup.reset(0.3, cause_gone=True)
+    assert sup.bringup_failed(0.4, "again").stop_category is None
+
+
+def test_a_second_node_with_a_rig_nodes_frame_id_is_a_category_0_stop(config):
+    d = running(config).step(Observation(t=0.005, duplicate_node="two EncoderFeedback per Sync"))
+    assert (d.state, d.reason, d.stop_category, d.text) == (
+        State.SAFE, Reason.DUPLICATE_NODE, 0, "two EncoderFeedback per Sync")
+
+
+def test_error_frames_are_counted_over_a_sliding_window(config):
+    # at most max_error_frames within any error_frame_window; older ones drop out of it
+    limit, window = config.supervisor.max_error_frames, config.supervisor.error_frame_window
+    sup = running(config)
+    assert sup.step(Observation(t=0.0, error_frames=limit)).state is State.RUNNING  # exactly the limit
+    assert sup.step(Observation(t=0.5 * window)).state is State.RUNNING
+    assert sup.step(Observation(t=window, error_frames=1)).state is State.RUNNING  # the first ones left
+    d = sup.step(Observation(t=1.5 * window, error_frames=limit))
+    assert (d.state, d.reason, d.stop_category) == (State.SAFE, Reason.BUS_ERROR, 0)
+    assert f"{limit + 1} CAN error frames within {window:g} s" in d.text
+
+
+def test_error_frames_just_within_the_window_count(config):
+    limit, window = config.supervisor.max_error_frames, config.supervisor.error_frame_window
+    sup = running(config)
+    sup.step(Observation(t=0.0, error_frames=limit))
+    d = sup.step(Observation(t=0.999 * window, error_frames=1))
+    assert d.reason is Reason.BUS_ERROR
+
+
+def test_a_restart_forgets_missed_amp_status_and_error_frames(config):
+    n, limit = config.supervisor.max_missed_samples, config.supervisor.max_error_frames
+    sup = running(config)
+    for k in range(n):
+        sup.step(Observation(t=k * 0.005, amp_status_ok=False))
+    sup.trip(0.1, Reason.AMPLIFIER_FAULT, "fault")
+    sup.reset(0.2, cause_gone=True)
+    sup.bringup_complete(0.3)
+    for k in range(n):  # a fresh count: max_missed_samples are bridged again
+        assert sup.step(Observation(t=0.3 + k * 0.005, amp_status_ok=False)).state is State.RUNNING
+    fresh = running(config)
+    assert fresh.step(Observation(t=0.0, error_frames=limit)).state is State.RUNNING
+
+
+def test_the_encoder_step_allowance_counts_bridged_periods_after_a_late_sample(config):
+    # the previous sample came 4 ms late, one sample is missing: two periods have passed since the
+    # previous Sync was due, although the measured interval since that late sample is only 6 ms
+    sup = running(config)
+    h = config.rig.period
+    v = config.supervisor.max_velocity
+    sup.step(Observation(t=0.0))
+    sup.step(Observation(t=h + 0.004))
+    sup.step(Observation(t=2 * h, feedback_ok=False))
+    d = sup.step(Observation(t=3 * h, q=0.9 * v * 2 * h))
+    assert d.state is State.RUNNING, d.text

@@ -51,7 +51,13 @@ class Target:
 
 #: module -> source modules mutated and the test files (or node ids) run against each mutant
 MODULES: dict[str, Target] = {
-    "supervisor": Target(("sea_hil.safety.supervisor",), ("tests/test_supervisor.py",)),
+    "supervisor": Target(("sea_hil.safety.supervisor",), ("tests/test_supervisor.py", *(
+        f"tests/test_reliability.py::{name}" for name in (  # the supervisor's own ones there
+            "test_a_lost_amp_status_stream_stops_like_lost_feedback",
+            "test_one_fresh_amp_status_restarts_the_count",
+            "test_error_frames_stop_only_above_the_configured_rate", "test_error_passive_stops_at_once",
+            "test_a_node_problem_stops_the_run_at_category_0",
+            "test_the_encoder_step_limit_uses_the_measured_interval_of_a_late_host")))),
     "impedance": Target(("sea_hil.control.impedance",), ("tests/test_impedance.py",)),
     "monitor": Target(("sea_hil.safety.energy_monitor",), (
         "tests/test_monitor.py", "tests/test_limit_monitors.py", "tests/test_monitor_timing.py")),
