@@ -58,7 +58,8 @@ MODULES: dict[str, Target] = {
             "test_error_frames_stop_only_above_the_configured_rate", "test_error_passive_stops_at_once",
             "test_a_node_problem_stops_the_run_at_category_0",
             "test_the_encoder_step_limit_uses_the_measured_interval_of_a_late_host")))),
-    "impedance": Target(("sea_hil.control.impedance",), ("tests/test_impedance.py",)),
+    "impedance": Target(("sea_hil.control.impedance",),
+                        ("tests/test_impedance.py", "tests/test_requests.py")),
     "monitor": Target(("sea_hil.safety.energy_monitor",), (
         "tests/test_monitor.py", "tests/test_limit_monitors.py", "tests/test_monitor_timing.py")),
     "plausibility": Target(("sea_hil.safety.plausibility",),
