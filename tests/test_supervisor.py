@@ -495,7 +495,7 @@ def test_a_failed_bring_up_is_safe_without_a_stop_category(config):
     sup = running(config)
     sup.trip(0.1, Reason.LOOP_OVERRUN, "overruns")
     sup.torque_off_now(0.2, "now")
-    sup.reset(0.3, cause_gone=True)
+    sup.start_bringup(0.3)  # a new bring-up straight after an earlier stop (Driver.bring_up again)
     assert sup.bringup_failed(0.4, "again").stop_category is None
 
 
