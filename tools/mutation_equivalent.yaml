@@ -53,6 +53,15 @@
 - id: "supervisor:Supervisor._category1|delete|return None -> pass"
   reason: "The last statement of the method; without it the method returns None all the same."
 
+- id: "supervisor:Supervisor._reset_counters|delete|self._last_sample_t = 0.0 -> pass"
+  reason: >-
+    _last_sample_t is read only with a previous sample (_last_q not None), and the statement that
+    sets _last_q sets it too.
+- id: "supervisor:Supervisor._reset_counters|constant|self._last_sample_t = 0.0 -> self._last_sample_t = 1.0"
+  reason: >-
+    _last_sample_t is read only with a previous sample (_last_q not None), and the statement that
+    sets _last_q sets it too.
+
 # ------------------------------------------------------------------ impedance
 - id: "impedance:nominal_damping|boundary|K > 0.0 -> K >= 0.0"
   reason: "At K = 0 the formula gives 2 M zeta sqrt(0 / M) = 0.0, the value of the other branch."
