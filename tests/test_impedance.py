@@ -230,3 +230,61 @@ def test_potential_by_mode():
         assert _capped(cap).potential(e) == pytest.approx(field_potential(x, K_NOM, E_MAX, cap))
         assert _law("controller.safety.energy_max=0", "controller.safety.power_max=0").potential(e) == 0.0
     assert _law().potential(-3.0) > _law().potential(-2.0) > 0.0
+
+
+# ------------------------------------------------------------------ impedance requests (a policy's K, D)
+
+
+def test_a_request_is_clamped_into_the_verified_range():
+    # K in [0, K_nominal]; D in [D_bar(K) of (18), the largest D (19) commands]
+    law = _law()
+    D_max = max_modulated_damping(K_NOM, E_MAX, P_MAX, nominal_damping(K_NOM, M, 1.0))
+    assert (law.K_max, law.D_max) == (K_NOM, pytest.approx(D_max))
+    assert law.request_limits(-1.0, 0.0) == (0.0, 0.0)  # no negative stiffness; D_bar(0) = 0
+    K, D = law.request_limits(10.0, 100.0)
+    assert K == K_NOM and pytest.approx(D_max) == D
+    K, D = law.request_limits(0.1, 0.0)  # too little damping for the ratio zeta: raised to D_bar(K)
+    assert K == 0.1 and pytest.approx(nominal_damping(0.1, M, 1.0)) == D
+    K, D = law.request_limits(0.1, 0.1)  # within the range: as requested
+    assert (K, D) == (0.1, 0.1)
+    off = _law("controller.safety.modulation=off")  # what the stability check verified without (19)
+    assert off.D_max == pytest.approx(nominal_damping(K_NOM, M, 1.0))
+    assert off.request_limits(0.1, 10.0)[1] == pytest.approx(off.D_max)
+
+
+def test_a_requested_impedance_is_modulated_like_the_nominal_one():
+    law = _law()
+    K, D, D_bar, e_lim, p_lim, mode, K_nom = law.requested_gains(0.2, 0.05, 3.0, 0.0, False)
+    assert (K, D, D_bar, e_lim, p_lim, mode, K_nom) == (pytest.approx(2 * E_MAX / 9), 0.05, 0.05, True,
+                                                        False, "passive", 0.2)
+    K, D, D_bar, e_lim, p_lim, _, _ = law.requested_gains(0.2, 0.05, 1.5, -2.0, False)  # fast release
+    assert not e_lim and K == 0.2 and p_lim and D > 0.05 and D_bar == 0.05
+    assert pytest.approx(P_MAX) == -K * 1.5 * -2.0 - D * 4.0
+    assert law.requested_gains(5.0, 0.05, 0.1, 0.0, False)[0] == K_NOM  # clamped, then (17)
+
+
+@pytest.mark.parametrize("e", [2.0, -2.0])
+def test_a_requested_impedance_keeps_the_hold_cap(e):
+    cap = 0.155
+    K, _, _, e_lim, _, _, _ = _capped(cap).requested_gains(K_NOM, 0.05, e, 0.0, False)
+    assert K * abs(e) == pytest.approx(cap) and e_lim
+    K, _, _, e_lim, _, _, _ = _capped(cap).requested_gains(K_NOM, 0.05, 0.5 * math.copysign(1, e), 0.0, False)
+    assert K == K_NOM and not e_lim  # 0.138 Nm: below the cap
+
+
+def test_stop_off_and_dissipative_modes_for_a_request():
+    cfg = load_config()
+    law = _law()
+    assert law.requested_gains(0.2, 0.05, 2.0, -5.0, True) == (*law.gains(2.0, -5.0, True), 0.0)
+    diss = _law("controller.safety.energy_max=0", "controller.safety.power_max=0")
+    assert diss.requested_gains(0.2, 0.05, 2.0, -5.0, False) == (
+        0.0, cfg.controller.safety.dissipative_damping, 0.0, True, False, "dissipative", 0.0)
+    off = _law("controller.safety.modulation=off")
+    assert off.requested_gains(0.2, 0.035, 3.0, -50.0, False) == (0.2, 0.035, 0.035, False, False, "off", 0.2)
+
+
+def test_the_potential_of_a_requested_stiffness():
+    law = _law()
+    assert law.potential(-2.0, 0.1) == pytest.approx(field_potential(2.0, 0.1, E_MAX))
+    off = _law("controller.safety.modulation=off")
+    assert off.potential(-2.0, 0.1) == pytest.approx(0.5 * 0.1 * 4.0)
