@@ -544,3 +544,13 @@ def test_alive_counters_start_at_0_per_message_and_wrap_at_16() -> None:
     source = CounterSource()
     assert [source.next("Sync") for _ in range(17)] == [*range(16), 0]
     assert source.next("AmpCommand") == 0, "one sequence per message"
+
+
+def test_alive_counters_can_start_anywhere_mod_16() -> None:
+    # PROTOCOL.md: "starting anywhere" (a restarted node need not begin at 0)
+    from sea_hil.protocol.e2e import CounterSource
+
+    source = CounterSource()
+    source.start_at(21)
+    assert [source.next("Sync") for _ in range(3)] == [5, 6, 7]
+    assert source.next("AmpCommand") == 5
