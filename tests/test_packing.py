@@ -58,13 +58,15 @@ def test_signals_the_packer_cannot_pack_are_refused_by_name() -> None:
 
 
 #: a DBC of its own with what the rig's DBC does not happen to use: an offset, an integer scale
-#: (cantools' LinearIntegerConversion), a signed scaled signal and a value table
+#: (cantools' LinearIntegerConversion), a signed scaled signal, a value table and an offset on an
+#: unscaled signal
 OTHER = cantools.database.load_string(
     'VERSION ""\nBU_: A\nBO_ 1 M: 8 A\n'
     ' SG_ Offset : 0|12@1+ (0.5,-100) [-100|1947.5] "" A\n'
     ' SG_ Twice : 12|8@1+ (2,10) [10|520] "" A\n'
     ' SG_ Signed : 20|12@1- (0.25,3) [-509|514.75] "" A\n'
     ' SG_ Mode : 32|4@1+ (1,0) [0|15] "" A\n'
+    ' SG_ Shift : 36|4@1+ (1,1) [1|16] "" A\n'
     'VAL_ 1 Mode 0 "OFF" 1 "ON" 7 "FAULT" ;\n', "dbc")
 
 
@@ -91,7 +93,7 @@ def test_signed_and_unsigned_raw_ranges_are_exact() -> None:
     # one raw step beyond either end raises (it would wrap to the other end of the signal)
     message = OTHER.get_message_by_name("M")
     packer = MessagePacker(message)
-    ok = {"Offset": -100.0, "Twice": 10, "Signed": 514.75, "Mode": 15}
+    ok = {"Offset": -100.0, "Twice": 10, "Signed": 514.75, "Mode": 15, "Shift": 16}
     assert packer.encode(ok) == message.encode(ok, strict=False)
     assert packer.encode({**ok, "Signed": -509.0}) == message.encode({**ok, "Signed": -509.0}, strict=False)
     for name, value in (("Signed", 515.0), ("Signed", -509.25), ("Offset", 1948.0), ("Offset", -100.5),
