@@ -222,3 +222,9 @@
   reason: >-
     TOLERANCE (1 ns) allows for the rounding of sums of control periods; an age of exactly the
     timeout + 1 ns is not a time the clock produces (the timeout itself is tested not expired).
+- id: "packing:MessagePacker.__init__|constant|scale == 1 -> scale == 0"
+  reason: >-
+    A decode fast path: without it an unscaled signal is decoded as raw * 1 + 0, the same number
+    (tests/test_packing.py compares every decode with cantools).
+- id: "packing:MessagePacker.__init__|constant|1 << sig.length - 1 if sig.is_signed else 0 -> 1 << sig.length - 1 if sig.is_signed else 1"
+  reason: "The sign bit is used only for signed signals (`if signed and raw & sign`); unsigned ones never read it."
