@@ -554,3 +554,24 @@ def test_alive_counters_can_start_anywhere_mod_16() -> None:
     source.start_at(21)
     assert [source.next("Sync") for _ in range(3)] == [5, 6, 7]
     assert source.next("AmpCommand") == 5
+
+
+def test_endpoint_passes_rejections_through_and_starts_without_a_verdict() -> None:
+    ep = Endpoint(CODEC)
+    assert ep.last_verdict is None
+    msg = ep.make(Sync(3))
+    assert msg.timestamp == 0.0
+    bad = bytearray(msg.data)
+    bad[0] ^= 0xFF
+    got = ep.receive(frame(msg.arbitration_id, bytes(bad)))
+    assert isinstance(got, Rejected) and got.reason is RejectReason.BAD_CRC
+    assert ep.last_verdict is None, "a rejected frame does not reach the counter check"
+    assert isinstance(ep.receive(msg), Received) and ep.last_verdict is CounterVerdict.INITIAL
+
+
+def test_signals_and_packers_by_name_or_frame_id() -> None:
+    msg = CODEC.encode(AmpCommand(1.25, True, 9), 4)
+    signals = CODEC.decode_signals(msg)
+    assert (signals["CurrentSetpoint"], signals["Enable"], signals["SyncEcho"], signals["AliveCounter"]) == (
+        1.25, 1, 9, 4)
+    assert CODEC.packer("AmpCommand") is CODEC.packer(CODEC.frame_id("AmpCommand"))

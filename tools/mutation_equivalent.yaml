@@ -228,3 +228,7 @@
     (tests/test_packing.py compares every decode with cantools).
 - id: "packing:MessagePacker.__init__|constant|1 << sig.length - 1 if sig.is_signed else 0 -> 1 << sig.length - 1 if sig.is_signed else 1"
   reason: "The sign bit is used only for signed signals (`if signed and raw & sign`); unsigned ones never read it."
+- id: "codec:Codec.encode|constant|sig[CRC_SIGNAL] = 0 -> sig[CRC_SIGNAL] = 1"
+  reason: >-
+    A placeholder: byte 0 is overwritten with the CRC over the ID and bytes 1..7 right after
+    packing, so its packed value never reaches the frame.
