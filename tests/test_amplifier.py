@@ -473,3 +473,13 @@ def test_a_cleared_injection_does_not_hold_a_later_fault_of_the_same_kind():
     assert a.faults == AmpFault.OVERCURRENT
     a.command(OFF, 1.72)
     assert ack(reset(a, 1.72, t=1.2)).result is AckResult.ACCEPTED
+
+
+def test_a_stale_enable_says_why_it_was_stale(amp):
+    amp.sync(7)
+    (text,) = [e.text for e in frames(amp.command(AmpCommand(0.5, True, 6), 0.0), Event)]
+    assert "SyncEcho 6 is not the SyncEcho of the latest Sync (7)" in text
+    amp.command(AmpCommand(0.5, True, 7), 0.001)
+    (text,) = [e.text for e in frames(amp.command(AmpCommand(0.5, True, 7), 0.002), Event)]
+    assert "SyncEcho 7 is a second enable for the latest Sync (7)" in text
+    assert amp.rejected_commands == 2

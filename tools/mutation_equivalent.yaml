@@ -232,3 +232,11 @@
   reason: >-
     A placeholder: byte 0 is overwritten with the CRC over the ID and bytes 1..7 right after
     packing, so its packed value never reaches the frame.
+- id: "amplifier:Amplifier.__init__|delete|self._enabled_this_sync = False -> pass"
+  reason: >-
+    Read only for an Enable=1 command carrying the latest Sync's SyncEcho, i.e. after a sync(),
+    which sets it; before the first Sync every Enable=1 is stale on its SyncEcho alone.
+- id: "amplifier:Amplifier.__init__|constant|self._enabled_this_sync = False -> self._enabled_this_sync = True"
+  reason: >-
+    Read only for an Enable=1 command carrying the latest Sync's SyncEcho, i.e. after a sync(),
+    which sets it to False; before the first Sync every Enable=1 is stale on its SyncEcho alone.
