@@ -483,3 +483,18 @@ def test_a_stale_enable_says_why_it_was_stale(amp):
     (text,) = [e.text for e in frames(amp.command(AmpCommand(0.5, True, 7), 0.002), Event)]
     assert "SyncEcho 7 is a second enable for the latest Sync (7)" in text
     assert amp.rejected_commands == 2
+
+
+def test_next_deadline_is_the_first_watchdog_to_expire(amp):
+    assert amp.next_deadline() == math.inf  # nothing armed
+    command(amp, OFF, 1.0)
+    assert amp.next_deadline() == math.inf  # the command watchdog is armed only while enabled
+    command(amp, ON, 2.0)
+    assert amp.next_deadline() == pytest.approx(2.0 + amp.command_timeout)
+    amp.host_heartbeat(1.9)
+    first = min(2.0 + amp.command_timeout, 1.9 + amp.host_heartbeat_timeout)
+    assert first == 2.0 + amp.command_timeout and amp.next_deadline() == pytest.approx(first)
+    amp.command_timeout = 1.0  # the heartbeat watchdog first
+    assert amp.next_deadline() == pytest.approx(1.9 + amp.host_heartbeat_timeout)
+    command(amp, OFF, 2.1)
+    assert amp.next_deadline() == pytest.approx(1.9 + amp.host_heartbeat_timeout)
