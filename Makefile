@@ -27,6 +27,7 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python tools/bench.py
+	$(BIN)/sea-hil experiment envelope --out runs/bench-envelope
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache
