@@ -387,3 +387,18 @@ def test_the_encoder_step_limit_uses_the_measured_interval_of_a_late_host():
     assert sup.step(Observation(t=3 * PERIOD, q=v * 3 * PERIOD)).state is State.RUNNING
     d = sup.step(Observation(t=4 * PERIOD, q=v * 3 * PERIOD + v * 3 * PERIOD))
     assert d.reason is Reason.IMPLAUSIBLE_ENCODER_STEP and "load" in d.text
+
+
+def test_a_node_problem_of_one_run_does_not_stop_the_next_run_of_the_same_rig():
+    # Rig.run twice: the first run stops when the amplifier's heartbeat reports FAULT (0.2-0.3 s
+    # of each run's world); the second, shorter than that, must come up and end normally.
+    import sea_hil
+    from sea_hil.config.loading import scenario_from_mapping
+
+    world = scenario_from_mapping("hb", {"duration": 1.0, "faults": [
+        {"kind": "heartbeat", "node": "amplifier", "state": "fault", "at": 0.2, "duration": 0.1}]})
+    with sea_hil.open_rig(scenario=world) as rig:
+        first = rig.run(lambda state, t: None, duration=0.6)
+        assert first.ended == "NODE_STATE", first.reason_text
+        second = rig.run(lambda state, t: None, duration=0.1)
+        assert second.ended == "END_OF_RUN", second.reason_text

@@ -85,6 +85,8 @@ class Driver:
     def bring_up(self) -> None:
         """Bring the rig up (:mod:`sea_hil.host.bringup`); BRINGUP -> RUNNING on success."""
         self.link.t0 = self.clock.now()
+        self.nodes.start_bringup()
+        self.link.forget_duplicates()
         self._event("INFO", self.supervisor.start_bringup(0.0).text)
         self._log_supervisor(True)
         self.link.host_state = NodeState.PREOP

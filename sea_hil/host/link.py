@@ -261,6 +261,12 @@ class RigLink:
                 status = r.payload
         return Exchange(self.cycle, t_sync, feedback, status, arrival, round_trip)
 
+    def forget_duplicates(self) -> None:
+        """Start the duplicate-node check afresh (a new bring-up)."""
+        self.duplicate = ""
+        for frame_id in self._reply_ids:
+            self._last_echo[frame_id], self._echo_count[frame_id], self._twice[frame_id] = -1, 0, 0
+
     def _count_reply(self, frame_id: int, result: Received | Rejected, msg: can.Message) -> None:
         """A reply with a good CRC: the same SyncEcho twice, Syncs in a row, is a second node."""
         if isinstance(result, Received):

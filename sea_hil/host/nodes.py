@@ -74,6 +74,12 @@ class NodeMonitor:
                               f"(faults {payload.faults!r})")
         return True
 
+    def start_bringup(self) -> None:
+        """A (new) bring-up: what a heartbeat reports is judged again from its end on."""
+        self.running = False
+        self.problem = ""
+        self._drift_ref.clear()
+
     def _drift(self, node: Node, now: float, uptime: int) -> str:
         """A problem text when the node's clock runs off the host's by more than allowed."""
         ref = self._drift_ref.setdefault(node, (now, uptime))
