@@ -125,7 +125,12 @@ def test_run_on_a_bus_stops_on_a_signal_and_the_rig_ends_disabled(processes, obs
                                                                    record_property, sig):
     bus_args, bus_kwargs = dev_bus()  # this test's own port
     observer = observers(**bus_kwargs)
-    processes.start("sim", sea_hil_command("sim", *bus_args, "--quiet"))
+    # A quiet world (the load at rest, no hand): this test is about the signal path, and the
+    # development bus's latency tail on a loaded machine can make the pulled load's torque loop
+    # ring until the passivity monitor stops the run on its own (docs: development-bus profile).
+    quiet = tmp_path / "quiet.yaml"
+    quiet.write_text("name: quiet\nduration: 3600\n", encoding="utf-8")
+    processes.start("sim", sea_hil_command("sim", *bus_args, "--quiet", "--scenario", str(quiet)))
     proc, log = start_run(processes, tmp_path, *bus_args, "--duration", "120",
                           "--profile", "development-bus")
     wait_until_running(proc, log)
