@@ -27,6 +27,7 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python tools/bench.py
+	$(BIN)/sea-hil experiment envelope --out runs/bench-envelope
 
 # Mutation testing of the safety core (docs/testing.md): not in CI, ~15 min on 2 cores;
 # `make mutation MODULE=supervisor` for one module (names: tools/mutation.py --help).
