@@ -270,6 +270,8 @@ def test_a_requested_impedance_keeps_the_hold_cap(e):
     assert K * abs(e) == pytest.approx(cap) and e_lim
     K, _, _, e_lim, _, _, _ = _capped(cap).requested_gains(K_NOM, 0.05, 0.5 * math.copysign(1, e), 0.0, False)
     assert K == K_NOM and not e_lim  # 0.138 Nm: below the cap
+    exact = _capped(K_NOM * 0.5).requested_gains(K_NOM, 0.05, 0.5, 0.0, False)  # exactly the cap
+    assert exact[0] == K_NOM and not exact[3]
 
 
 def test_stop_off_and_dissipative_modes_for_a_request():
