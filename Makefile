@@ -29,7 +29,7 @@ bench: $(STAMP)
 	$(BIN)/python tools/bench.py
 	$(BIN)/sea-hil experiment envelope --out runs/bench-envelope
 
-# Mutation testing of the safety core (docs/testing.md): not in CI, ~15 min on 2 cores;
+# Mutation testing of the safety core (docs/testing.md): not in CI, ~20 min on 2 shared cores;
 # `make mutation MODULE=supervisor` for one module (names: tools/mutation.py --help).
 mutation: $(STAMP)
 	nice -n 10 $(BIN)/python tools/mutation.py $(if $(MODULE),--module $(MODULE))

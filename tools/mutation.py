@@ -15,7 +15,8 @@ behaviour), which ``tools/mutation_equivalent.yaml`` lists with the reason.
     python tools/mutation.py --module impedance --only limited_damping   # some of its mutants
 
 Results: ``runs/mutation/report.json`` and ``report.md`` (``--out DIR``).  Not run in CI: it is
-a review tool (about 10 minutes on two cores); docs/testing.md has the scores and how to read them.
+a review tool (about 20 minutes on two shared cores); docs/testing.md has the scores and how to
+read them.
 
 Mutant ids name the function, the operator and the code before and after (plus an occurrence
 number when the same change appears twice in one function), not line numbers, so that the
