@@ -550,3 +550,14 @@ def test_the_encoder_step_allowance_counts_bridged_periods_after_a_late_sample(c
     sup.step(Observation(t=2 * h, feedback_ok=False))
     d = sup.step(Observation(t=3 * h, q=0.9 * v * 2 * h))
     assert d.state is State.RUNNING, d.text
+
+
+def test_the_end_of_the_run_during_a_controlled_stop_keeps_the_stops_reason(config):
+    # The run's duration can end while a category-1 stop runs its damping phase: torque off at
+    # once, and the run still reports the stop (a safety stop, not a normal end).
+    sup = running(config)
+    d = sup.trip(1.0, Reason.LOOP_OVERRUN, "5 consecutive loop overruns")
+    assert d.state is State.STOPPING and d.stop_category == 1
+    d = sup.trip(1.2, Reason.END_OF_RUN, "end of run")
+    assert d.state is State.SAFE and not d.torque_enabled
+    assert d.reason is Reason.LOOP_OVERRUN and d.stop_category == 1 and "end of run" in d.text

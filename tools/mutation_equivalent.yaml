@@ -28,9 +28,8 @@
     before RUNNING, so nothing can see the difference.
 - id: "supervisor:Supervisor.trip|delete|self.stop_category = None -> pass"
   reason: >-
-    END_OF_RUN is requested only while RUNNING (host/driver.py), where stop_category is None
-    already (set only by a stop, cleared by reset()). From STOPPING the supervisor would replace the
-    stop's reason by END_OF_RUN: not reachable from the driver (noted in the issue 16 report).
+    END_OF_RUN reaches this line only from RUNNING (from STOPPING it ends the stop with the stop's
+    reason, tested), where stop_category is None already (set only by a stop, cleared by reset()).
 - id: "supervisor:Supervisor.step|boundary|t - self._stop_started >= self.stop_duration - 1e-09 -> t - self._stop_started > self.stop_duration - 1e-09"
   reason: >-
     With the 1 ns allowance for the round-off of sample times, >= and > differ only when the stop

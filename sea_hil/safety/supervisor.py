@@ -247,10 +247,14 @@ class Supervisor:
         """Request a stop for ``reason``; category from :data:`STOP_CATEGORY` (END_OF_RUN: none).
 
         A category-0 request always wins; a category-1 request during a stop
-        already in progress is ignored (the first cause is kept).
+        already in progress is ignored (the first cause is kept); the end of the run during a
+        controlled stop turns torque off at once and keeps the stop's reason.
         """
         if self.state is State.SAFE:
             return self._decision(False)
+        if reason is Reason.END_OF_RUN and self.state is State.STOPPING:
+            # the run's end cuts a controlled stop short; the stop's reason and category stay
+            return self.torque_off_now(t, text)
         if reason is Reason.END_OF_RUN:  # not a stop: torque off, no category
             self.stop_category = None
             self._go(t, State.SAFE, reason, text)
