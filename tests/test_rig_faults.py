@@ -130,7 +130,6 @@ def test_a_babble_at_the_lowest_priority_id_does_not_cost_feedback(tmp_path):
 def test_encoder_counts_wrap_at_the_20_bit_boundary_without_a_step(tmp_path, direction):
     # Counts are sent modulo 2^20: a load moving below 0 wraps from 0 to 2^20 - 1 and back.  The
     # host's unwrapping must give a continuous angle in both directions (no implausible step).
-    scenario = tracking([], 2.0)
     scenario = scenario_from_mapping("wrap", {
         "duration": 2.0, "initial_state": {"q": 0.3 * direction, "theta": 0.15 * direction},
         "reference": {"sine_amplitude": 0.5, "sine_frequency": 1.0}})

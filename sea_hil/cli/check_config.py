@@ -100,7 +100,7 @@ def release_lines(config: Config) -> list[str]:
         lines.append(f"modulation {law}: the law holds up to {f.law_hold:.3f} Nm (sqrt(2 E_max K_nominal), "
                      f"at the energy limit's switching deflection); releasing that peaks at "
                      f"{f.law_bound:.3f} W or more, whatever the torque loop")
-    if not f.feasible and not math.isinf(f.law_hold):
+    if f.infeasible_hold:
         lines.append(f"WARNING: P_max = {f.power_max:g} W cannot be met by any law at holds above "
                      f"{f.feasible_hold:.3f} Nm, and this law holds up to {f.law_hold:.3f} Nm "
                      f"({f.law_bound:.3f} W at least): use modulation release_aware, or a P_max of "

@@ -10,7 +10,6 @@ on purpose), 1 for a safety stop, 3 for a failed bring-up.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import re
 import sys
@@ -223,7 +222,7 @@ def run(args: argparse.Namespace) -> int:
                         f"modulation {config.controller.safety.modulation.value}", COLUMNS,
                         subsequent_indent="    "), file=sys.stderr)
     feasibility = release_feasibility(config)
-    if not feasibility.feasible and math.isfinite(feasibility.law_hold):
+    if feasibility.infeasible_hold:
         print(textwrap.fill(
             f"warning: this law holds up to {feasibility.law_hold:.3f} Nm; an unexpected release of that "
             f"peaks at {feasibility.law_bound:.2f} W or more, above P_max = {feasibility.power_max:g} W, "

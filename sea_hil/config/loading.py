@@ -116,15 +116,21 @@ def load_config(
 
 def profile_path(name_or_path: str, config_dir: Path | str = CONFIG_DIR) -> Path:
     """``NAME`` -> config_dir/profiles/NAME.yaml if it exists, else ``name_or_path`` as a path."""
-    candidate = Path(config_dir) / "profiles" / f"{name_or_path}.yaml"
+    return _named_file("profile", "profiles", name_or_path, config_dir)
+
+
+def _named_file(what: str, folder: str, name_or_path: str, config_dir: Path | str) -> Path:
+    """config_dir/folder/NAME.yaml if it exists, else ``name_or_path`` as a path; else a
+    :class:`ConfigError` listing what ``folder`` has."""
+    candidate = Path(config_dir) / folder / f"{name_or_path}.yaml"
     if candidate.is_file():
         return candidate
     path = Path(name_or_path)
     if path.is_file():
         return path
-    available = sorted(p.stem for p in (Path(config_dir) / "profiles").glob("*.yaml"))
+    available = sorted(p.stem for p in (Path(config_dir) / folder).glob("*.yaml"))
     raise ConfigError(str(name_or_path), "<file>", (
-        f"no profile {name_or_path!r}: neither {candidate} nor a file of that path exists; "
+        f"no {what} {name_or_path!r}: neither {candidate} nor a file of that path exists; "
         f"available: {', '.join(available) or 'none'}"))
 
 
@@ -173,16 +179,7 @@ def dump_config(config: Config) -> str:
 
 def scenario_path(name_or_path: str, config_dir: Path | str = CONFIG_DIR) -> Path:
     """``NAME`` -> config_dir/scenarios/NAME.yaml if it exists, else ``name_or_path`` as a path."""
-    candidate = Path(config_dir) / "scenarios" / f"{name_or_path}.yaml"
-    if candidate.is_file():
-        return candidate
-    path = Path(name_or_path)
-    if path.is_file():
-        return path
-    available = sorted(p.stem for p in (Path(config_dir) / "scenarios").glob("*.yaml"))
-    raise ConfigError(str(name_or_path), "<file>", (
-        f"no scenario {name_or_path!r}: neither {candidate} nor a file of that path exists; "
-        f"available: {', '.join(available) or 'none'}"))
+    return _named_file("scenario", "scenarios", name_or_path, config_dir)
 
 
 def _rename_from(data: object) -> object:

@@ -173,6 +173,12 @@ class Feasibility:
         """The law in force holds nothing that physics could not release within P_max."""
         return self.law_hold <= self.feasible_hold * (1.0 + 1e-9)
 
+    @property
+    def infeasible_hold(self) -> bool:
+        """The law limits the hold torque, but to more than any law can release within P_max
+        (modulation off limits nothing: its hold is infinite and not warned about)."""
+        return not self.feasible and math.isfinite(self.law_hold)
+
 
 def release_feasibility(config: Config) -> Feasibility:
     """Compare the law's largest hold torque with the physical bound (:mod:`sea_hil.safety.release_bound`).
