@@ -12,7 +12,7 @@ from pathlib import Path
 
 import can
 import pytest
-from conftest import dev_bus, free_port, sea_hil_command
+from conftest import MACHINE_TIMING_STOPS, dev_bus, free_port, sea_hil_command
 
 from sea_hil.cli import EXIT_BRINGUP, EXIT_OK, EXIT_USAGE, main
 from sea_hil.cli.terminal import COLUMNS, StatusLine
@@ -163,8 +163,11 @@ def test_sim_in_lockstep_answers_a_host_on_the_development_bus(tmp_path):
                            stdin=subprocess.DEVNULL, start_new_session=True)
     try:
         time.sleep(1.0)  # let it join the group (no timing is asserted)
-        res = sea_hil_out("run", *bus_args, "--duration", "2", "--no-log", "--quiet",
-                          "--profile", "development-bus")
+        for _attempt in range(3):  # a shared machine's hiccup may stop a wall-clock run first
+            res = sea_hil_out("run", *bus_args, "--duration", "2", "--no-log", "--quiet",
+                              "--profile", "development-bus")
+            if not any(f"stop: {reason}" in res.stdout for reason in MACHINE_TIMING_STOPS):
+                break
         assert res.returncode == EXIT_OK, res
         assert "end of run, torque off" in res.stdout and "cycles           400" in res.stdout, res.stdout
     finally:

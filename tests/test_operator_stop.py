@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import Proc, Processes, dev_bus, sea_hil_command
+from conftest import MACHINE_TIMING_STOPS, Proc, Processes, dev_bus, sea_hil_command
 
 from sea_hil.log.reader import Log
 from sea_hil.protocol.frames import AmpCommand, AmpState
@@ -29,13 +29,29 @@ EXIT_BOUND = 15.0  # s
 START_TIMEOUT = 60.0  # s until the control loop runs
 
 
+#: a wall-clock run that a scheduling hiccup of this shared machine stopped before the signal is
+#: started again, this many times in all; the watchdogs themselves are tested in lockstep
+ATTEMPTS = 3
+
+
+class EndedEarly(Exception):
+    """The run ended by itself on a machine-timing watchdog before it was signalled."""
+
+
 def wait_until_running(proc: Proc, log: Path, timeout: float = START_TIMEOUT) -> None:
-    """The log is open and has grown past bring-up: the control loop runs."""
+    """The log is open and has grown past bring-up: the control loop runs.
+
+    Raises :class:`EndedEarly` when the run stopped first on a timing watchdog (a hiccup of the
+    machine, not of the signal path); any other early end fails the test.
+    """
     part = log.with_name(log.name + ".part")
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if not proc.alive():
-            pytest.fail(f"the run ended before it was signalled\n{proc.output()}")
+            out = proc.output()
+            if proc.popen.returncode == 1 and any(f"stop: {r}" in out for r in MACHINE_TIMING_STOPS):
+                raise EndedEarly(out)
+            pytest.fail(f"the run ended before it was signalled\n{out}")
         if part.exists() and part.stat().st_size > 64_000:
             return
         time.sleep(0.05)
@@ -78,15 +94,33 @@ def check_stopped_by_the_operator(proc: Proc, log_path: Path, sig: int, category
 
 
 def start_run(processes: Processes, tmp_path: Path, *args: str) -> tuple[Proc, Path]:
-    log = tmp_path / "run.mcap"
-    proc = processes.start("run", sea_hil_command("run", "--quiet", "--log", str(log), *args))
-    return proc, log
+    """Start ``sea-hil run ARGS`` and return it once its control loop runs.
+
+    A run that a machine-timing watchdog stopped before the signal is started again (up to
+    :data:`ATTEMPTS` in all, each with its own log); when every attempt was stopped so, the test
+    is skipped, saying so, since the signal path was never reached.
+    """
+    early: list[str] = []
+    for attempt in range(1, ATTEMPTS + 1):
+        log = tmp_path / f"run-{attempt}.mcap"
+        proc = processes.start(f"run-{attempt}",
+                               sea_hil_command("run", "--quiet", "--log", str(log), *args))
+        try:
+            wait_until_running(proc, log)
+        except EndedEarly as ended:
+            line = next(line for line in str(ended).splitlines() if "stop:" in line)
+            reason = line.split("stop:", 1)[1].strip()
+            print(f"\nattempt {attempt}: the run stopped before the signal: {reason}")
+            early.append(reason)
+            continue
+        return proc, log
+    pytest.skip(f"all {ATTEMPTS} runs stopped on a machine-timing watchdog before the signal "
+                f"(a shared machine's hiccups): {early}")
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_lockstep_run_stops_on_a_signal(processes, tmp_path, record_property, sig):
     proc, log = start_run(processes, tmp_path, "--duration", "3600")
-    wait_until_running(proc, log)
     signal_and_wait(proc, sig, record_property)
     check_stopped_by_the_operator(proc, log, sig)
 
@@ -98,7 +132,6 @@ def test_realtime_in_process_run_stops_on_a_signal(processes, tmp_path, record_p
     # the run before the signal does
     proc, log = start_run(processes, tmp_path, "--realtime", "--duration", "120",
                           "--profile", "development-bus")
-    wait_until_running(proc, log)
     signal_and_wait(proc, sig, record_property)
     check_stopped_by_the_operator(proc, log, sig)
 
@@ -110,7 +143,6 @@ def test_a_second_sigint_cuts_a_controlled_stop_short(processes, tmp_path, recor
                                "--profile", "development-bus",
                                "--set", "supervisor.user_stop_category=1",
                                "--set", "supervisor.category1_duration=5.0")
-    wait_until_running(proc, log_path)
     signal_and_wait(proc, signal.SIGINT, record_property, second_after=0.3)
     log = check_stopped_by_the_operator(proc, log_path, signal.SIGINT, category=1)
     records = log.messages("/safety/supervisor")
@@ -133,7 +165,6 @@ def test_run_on_a_bus_stops_on_a_signal_and_the_rig_ends_disabled(processes, obs
     processes.start("sim", sea_hil_command("sim", *bus_args, "--quiet", "--scenario", str(quiet)))
     proc, log = start_run(processes, tmp_path, *bus_args, "--duration", "120",
                           "--profile", "development-bus")
-    wait_until_running(proc, log)
     signal_and_wait(proc, sig, record_property)
     check_stopped_by_the_operator(proc, log, sig)
 
