@@ -15,9 +15,9 @@ never drift apart.  Pure: numbers in, matrices out.
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg
 
 from sea_hil.config.model import RigConfig
+from sea_hil.numerics import expm
 
 
 def linear_model(rig: RigConfig, b_m: float, b_l: float) -> tuple[np.ndarray, np.ndarray]:
@@ -55,5 +55,5 @@ def zero_order_hold(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray,
     aug = np.zeros((n + m, n + m))
     aug[:n, :n] = A * h
     aug[:n, n:] = B2 * h
-    e = scipy.linalg.expm(aug)
+    e = expm(aug)
     return e[:n, :n], e[:n, n:].reshape(B.shape)

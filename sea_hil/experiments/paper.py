@@ -33,6 +33,7 @@ from sea_hil.control.estimator import velocity_delay
 from sea_hil.errors import LogError
 from sea_hil.experiments.envelope import Envelope, summary_lines
 from sea_hil.log.reader import LOG_TIME, Log
+from sea_hil.numerics import expm
 from sea_hil.resources import layout_path
 
 CITATION = ('W. Roozing, S. S. Groothuis and S. Stramigioli, "Energy-based Safety in Series Elastic '
@@ -199,8 +200,6 @@ def ideal_release_peak(K: float, D: float, M: float, q0: float, horizon: float =
                        step: float = 1e-4) -> float:
     """Peak P_act (W) of an ideally rendered impedance (7), M q_dd = -K q - D q_dot, released at
     rest from q0 (rad): the load alone on the spring-damper, sampled exactly every ``step`` s."""
-    from scipy.linalg import expm
-
     phi = expm(np.array([[0.0, 1.0], [-K / M, -D / M]]) * step)
     x = np.array([q0, 0.0])
     peak = 0.0

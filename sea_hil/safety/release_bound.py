@@ -55,9 +55,9 @@ from dataclasses import dataclass
 from typing import TypeVar
 
 import numpy as np
-from scipy.optimize import brentq
 
 from sea_hil.config.model import RigConfig
+from sea_hil.numerics import brentq
 
 Array = TypeVar("Array", float, np.ndarray)
 
