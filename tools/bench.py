@@ -120,11 +120,18 @@ def _ms(stats: dict[str, float]) -> dict[str, float]:
     return {k: stats[k] * 1e3 for k in KEYS if k in stats}
 
 
+def fresh(log: Path | None) -> None:
+    """Remove a previous benchmark's log: nothing in sea-hil overwrites one (these are scratch)."""
+    if log is not None:
+        log.unlink(missing_ok=True)
+
+
 def realtime_run(rate: float, duration: float, variant: Variant, out: Path) -> dict[str, Any]:
     """One in-process real-time run; lateness/compute in ms."""
     config = rate_config(rate, variant.overrides)
     scenario = load_scenario(SCENARIO)
     log_path = out / f"rt_{rate:g}hz_{re.sub(r'[^a-z0-9]+', '-', variant.name)}.mcap" if variant.log else None
+    fresh(log_path)
     t0 = time.perf_counter()
     result = run_session(config, scenario, RunOptions(duration=duration, lockstep=False, log_path=log_path))
     wall = time.perf_counter() - t0
@@ -215,6 +222,7 @@ def lockstep_run(duration: float, out: Path, profile: bool) -> tuple[RunResult, 
     config = rate_config(200.0)
     scenario = load_scenario(SCENARIO)
     log_path = out / ("lockstep_profile.mcap" if profile else "lockstep.mcap")
+    fresh(log_path)
     t0 = time.perf_counter()
     result = run_session(config, scenario, RunOptions(duration=duration, lockstep=True, log_path=log_path))
     return result, time.perf_counter() - t0
@@ -232,10 +240,12 @@ def lockstep_throughput(duration: float, out: Path) -> dict[str, Any]:
 def lockstep_process(duration: float, out: Path, repeats: int = 3) -> dict[str, Any]:
     """Whole ``sea-hil run --lockstep`` processes (start-up, run, log close): best of ``repeats``."""
     results: dict[str, Any] = {"scenario": "free-release", "sim_s": duration, "repeats": repeats}
-    full = ["--log", str(out / "lockstep_process.mcap")]
-    for label, extra in (("full_log", full), ("no_log", ["--no-log"])):
+    for label in ("full_log", "no_log"):
         walls = []
-        for _ in range(repeats):
+        for i in range(repeats):
+            log = out / f"lockstep_process-{i}.mcap"
+            fresh(log)
+            extra = ["--log", str(log)] if label == "full_log" else ["--no-log"]
             t0 = time.perf_counter()
             proc = subprocess.run([sys.executable, "-m", "sea_hil", "run", "--lockstep", "--scenario",
                                    "free-release", "--duration", str(duration), "--quiet", *extra],
