@@ -34,7 +34,7 @@ def expm(a: np.ndarray) -> np.ndarray:
         raise ValueError("expm needs a finite matrix")
     norm = float(np.abs(a).sum(axis=0).max()) if a.size else 0.0
     s = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
-    x = a / (1 << s) if s < 63 else a * 2.0 ** -s
+    x = a * 2.0 ** -s
     eye = np.eye(a.shape[0])
     result = eye + x / _TAYLOR_TERMS
     for k in range(_TAYLOR_TERMS - 1, 0, -1):  # Horner: I + x/1 (I + x/2 (I + ... (I + x/N)))

@@ -68,6 +68,15 @@ CROSSPROCESS_OVERRIDES = ("supervisor.max_missed_samples=40", "supervisor.stall_
 MACHINE_TIMING_STOPS = ("FEEDBACK_LOST", "STALL", "LOOP_OVERRUN", "EMERGENCY", "AMPLIFIER_FAULT")
 
 
+def machine_timing_stop(output: str) -> str | None:
+    """The machine-timing stop a run's summary reports (``"FEEDBACK_LOST, torque off"``), or None."""
+    for line in output.splitlines():
+        head, _, reason = line.partition("stop: ")
+        if reason and "ended" in head and reason.startswith(MACHINE_TIMING_STOPS):
+            return reason.strip()
+    return None
+
+
 def free_port() -> int:
     """A TCP port that is free on 127.0.0.1 right now (bind to port 0, read it back)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:

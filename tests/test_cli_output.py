@@ -12,7 +12,7 @@ from pathlib import Path
 
 import can
 import pytest
-from conftest import MACHINE_TIMING_STOPS, dev_bus, free_port, sea_hil_command
+from conftest import dev_bus, free_port, machine_timing_stop, sea_hil_command
 
 from sea_hil.cli import EXIT_BRINGUP, EXIT_OK, EXIT_USAGE, main
 from sea_hil.cli.terminal import COLUMNS, StatusLine
@@ -166,7 +166,7 @@ def test_sim_in_lockstep_answers_a_host_on_the_development_bus(tmp_path):
         for _attempt in range(3):  # a shared machine's hiccup may stop a wall-clock run first
             res = sea_hil_out("run", *bus_args, "--duration", "2", "--no-log", "--quiet",
                               "--profile", "development-bus")
-            if not any(f"stop: {reason}" in res.stdout for reason in MACHINE_TIMING_STOPS):
+            if machine_timing_stop(res.stdout) is None:
                 break
         assert res.returncode == EXIT_OK, res
         assert "end of run, torque off" in res.stdout and "cycles           400" in res.stdout, res.stdout

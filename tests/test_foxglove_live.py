@@ -16,10 +16,10 @@ from contextlib import contextmanager
 
 import pytest
 from conftest import (
-    MACHINE_TIMING_STOPS,
     REALTIME_OVERRIDES,
     Processes,
     free_port,
+    machine_timing_stop,
     sea_hil_command,
     wait_for_tcp,
 )
@@ -158,7 +158,7 @@ def test_a_realtime_run_can_be_watched_live(processes: Processes) -> None:
         # watchdog of a wall-clock run (a safety stop, exit 1), which closes the view.  That is
         # the watchdogs' business (tested exactly in lockstep), not this test's.
         assert run.wait(timeout=30.0) == 1, run.output()
-        assert any(reason in run.output() for reason in MACHINE_TIMING_STOPS), run.output()
+        assert machine_timing_stop(run.output()) is not None, run.output()
         pytest.skip(f"the real-time run stopped on a machine-timing watchdog after {len(received)} "
                     "live messages (a shared machine's hiccup)")
     delays = sorted((now - t) / 1e6 for t, now in received)

@@ -98,18 +98,15 @@ def test_brentq_finds_the_root_scipy_finds(case, xtol, rtol):
 
 
 def test_brentq_on_the_release_bounds_own_problem_matches_scipy():
-    from sea_hil.safety.release_bound import ReleaseModel, largest_feasible_hold
+    from sea_hil.safety.release_bound import ReleaseModel, largest_feasible_hold, release_bound
 
     config = load_config()
     model = ReleaseModel.from_rig(config.rig)
+    p_max = config.controller.safety.power_max
     for delay in (0.0, 0.005, 0.02):
-        ours = largest_feasible_hold(model, config.controller.safety.power_max, delay)
-
-        def peak_minus(h: float, delay: float = delay) -> float:
-            from sea_hil.safety.release_bound import release_bound
-            return release_bound(model, h, delay).peak_power - config.controller.safety.power_max
-
-        ref = scipy.optimize.brentq(peak_minus, 0.0, model.torque_max, xtol=1e-12, rtol=1e-12)
+        ours = largest_feasible_hold(model, p_max, delay)
+        ref = scipy.optimize.brentq(lambda h, d=delay: release_bound(model, h, d).peak_power - p_max,
+                                    0.0, model.torque_max, xtol=1e-12, rtol=1e-12)
         assert math.isclose(ours, ref, rel_tol=1e-9, abs_tol=1e-11), (delay, ours, ref)
 
 

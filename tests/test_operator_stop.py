@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import MACHINE_TIMING_STOPS, Proc, Processes, dev_bus, sea_hil_command
+from conftest import Proc, Processes, dev_bus, machine_timing_stop, sea_hil_command
 
 from sea_hil.log.reader import Log
 from sea_hil.protocol.frames import AmpCommand, AmpState
@@ -49,8 +49,9 @@ def wait_until_running(proc: Proc, log: Path, timeout: float = START_TIMEOUT) ->
     while time.monotonic() < deadline:
         if not proc.alive():
             out = proc.output()
-            if proc.popen.returncode == 1 and any(f"stop: {r}" in out for r in MACHINE_TIMING_STOPS):
-                raise EndedEarly(out)
+            reason = machine_timing_stop(out) if proc.popen.returncode == 1 else None
+            if reason is not None:
+                raise EndedEarly(reason)
             pytest.fail(f"the run ended before it was signalled\n{out}")
         if part.exists() and part.stat().st_size > 64_000:
             return
@@ -108,10 +109,8 @@ def start_run(processes: Processes, tmp_path: Path, *args: str) -> tuple[Proc, P
         try:
             wait_until_running(proc, log)
         except EndedEarly as ended:
-            line = next(line for line in str(ended).splitlines() if "stop:" in line)
-            reason = line.split("stop:", 1)[1].strip()
-            print(f"\nattempt {attempt}: the run stopped before the signal: {reason}")
-            early.append(reason)
+            print(f"\nattempt {attempt}: the run stopped before the signal: {ended}")
+            early.append(str(ended))
             continue
         return proc, log
     pytest.skip(f"all {ATTEMPTS} runs stopped on a machine-timing watchdog before the signal "
