@@ -19,8 +19,12 @@ from pathlib import Path
 import pytest
 from conftest import Proc, Processes, dev_bus, machine_timing_stop, sea_hil_command
 
+from sea_hil.config.loading import load_config, load_scenario
+from sea_hil.host.clock import LockstepClock
+from sea_hil.host.signals import StopRequest
 from sea_hil.log.reader import Log
 from sea_hil.protocol.frames import AmpCommand, AmpState
+from sea_hil.session import RunOptions, Session
 
 pytestmark = pytest.mark.slow
 
@@ -174,3 +178,40 @@ def test_run_on_a_bus_stops_on_a_signal_and_the_rig_ends_disabled(processes, obs
     status, _ = observer.probe_status()
     assert status is not None, "the rig did not answer the observer's Sync"
     assert status.state in (AmpState.DISABLED, AmpState.FAULT) and status.current == 0.0, status
+
+
+@pytest.mark.parametrize("cycles_after_stop", [1, 7, 30])
+def test_a_hurried_stop_is_the_operators_even_when_the_rig_reports_the_disable_first(cycles_after_stop):
+    # The shell answers a second ^C by disabling the amplifier from its own thread at once
+    # (session._run_in_thread). The control thread may then read the amplifier's DISABLED status
+    # before it sees the request: that is the operator's stop (USER_STOP, exit 130), not a fault
+    # (AMPLIFIER_NOT_ENABLED). Lockstep, with the shell's two steps run from the clock's hook,
+    # i.e. between the loop's top and its exchange with the rig: the worst moment.
+    config = load_config(overrides=["supervisor.user_stop_category=1",
+                                    "supervisor.category1_duration=5.0"])
+    request = StopRequest()
+    fired: list[float] = []
+    with Session(config, load_scenario("paper-pull-release"),
+                 RunOptions(lockstep=True, stop=request, log_epoch=0.0)) as session:
+        clock, driver = session.clock, session.driver
+        assert isinstance(clock, LockstepClock) and driver is not None
+        stop_at = 0.5  # s of simulated time
+        hurry_at = stop_at + cycles_after_stop * config.rig.period
+
+        def shell() -> None:
+            now = clock.now() - driver.link.t0
+            if not fired and now >= stop_at:
+                request.request()  # the first ^C: a category-1 (controlled) stop
+                fired.append(now)
+            elif len(fired) == 1 and now >= hurry_at:
+                request.request()  # the second ^C ...
+                driver.link.disable_from_watchdog()  # ... and the shell's immediate disable
+                fired.append(now)
+
+        clock.on_advance.insert(0, shell)  # before the rig is pumped: it answers with DISABLED
+        summary = session.run(duration=10.0)
+    assert len(fired) == 2, fired
+    assert (summary.final_state, summary.reason) == ("SAFE", "USER_STOP"), summary.reason_text
+    assert summary.stop_category == 1 and not summary.fault
+    states = [(s, r) for _, s, r, _ in summary.transitions]
+    assert states[-2:] == [("STOPPING", "USER_STOP"), ("SAFE", "USER_STOP")], states

@@ -135,9 +135,6 @@ class Driver:
         latency = 0.0  # s after its sample at which the previous command took effect
         try:
             while sup.state is not State.SAFE:
-                if hurry is not None and hurry.is_set():
-                    self._stop(Reason.USER_STOP, "stop requested twice: torque off at once", at_once=True)
-                    break
                 if stop is not None and stop.is_set() and sup.state is State.RUNNING:
                     decision = self._stop(Reason.USER_STOP, "stop requested by the operator")
                     if decision.state is State.SAFE:
@@ -149,6 +146,11 @@ class Driver:
                 self.clock.sleep_until(scheduled)
                 woke = self.clock.now()
                 exchange = self.link.exchange(scheduled + deadline_frac * period, since=scheduled)
+                if hurry is not None and hurry.is_set():
+                    # after the exchange: the shell disables the amplifier as it asks, so the
+                    # status just read may already say DISABLED; that is this stop, not a fault
+                    self._stop(Reason.USER_STOP, "stop requested twice: torque off at once", at_once=True)
+                    break
                 t_compute = self.clock.perf()
                 output, decision = self.cycle.step(
                     exchange.t_sync - t_start, exchange.t_sync - self.link.t0, exchange, self._health(),
