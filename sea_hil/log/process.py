@@ -43,8 +43,8 @@ from typing import IO, Any
 import can
 
 from sea_hil.errors import LogError
-from sea_hil.log.contract import LOG_TOPIC, RX_TOPIC, TX_TOPIC, TopicSpec
-from sea_hil.log.writer import EVENT, FRAME, RECORD, TOPIC, FrameData, LogSettings, RecordWriter
+from sea_hil.log.contract import RX_TOPIC, TX_TOPIC
+from sea_hil.log.writer import FRAME, FrameData, LogSettings, QueueFront, RecordWriter
 
 _STOP = -1  # item kind: (STOP, drops by topic) ends the child
 _NICENESS = 10  # lower scheduling priority of the writer process
@@ -127,16 +127,12 @@ def child_main() -> int:
         return 1
 
 
-class ProcessMcapLogger:
+class ProcessMcapLogger(QueueFront):
     """:class:`~sea_hil.log.writer.McapLogger`'s API with the writer in a child process."""
 
     def __init__(self, path: Path | str | None, *, backpressure: bool = False, ship_interval: float = 0.005,
                  **settings: Any) -> None:
-        if "attachments" in settings:
-            settings["attachments"] = tuple(settings["attachments"] or ())
-        if settings.get("metadata") is None:
-            settings.pop("metadata", None)
-        self.settings = LogSettings(path=None if path is None else Path(path), **settings)
+        self.settings = LogSettings.of(path, settings)
         self.path = self.settings.path
         self.queue_size = self.settings.queue_size
         self.backpressure = backpressure
@@ -177,23 +173,11 @@ class ProcessMcapLogger:
         self._queue.append(item)
         return True
 
-    def log(self, topic: str, log_time_ns: int, record: Any, publish_time_ns: int | None = None) -> bool:
-        """Enqueue ``record`` (dict or dataclass) on ``topic``; False if dropped. Never blocks."""
-        return self._put((RECORD, topic, log_time_ns, publish_time_ns, record), topic)
-
     def log_frame(self, direction: str, msg: can.Message, log_time_ns: int, *, channel: str = "",
                   e2e: str = "") -> bool:
         """Enqueue a raw frame (``direction`` 'rx' or 'tx')."""
         topic = RX_TOPIC if direction == "rx" else TX_TOPIC
         return self._put((FRAME, topic, log_time_ns, direction, FrameData.of(msg), channel, e2e), topic)
-
-    def event(self, log_time_ns: int, level: str, text: str, name: str = "sea-hil") -> bool:
-        """Enqueue a ``/log`` entry."""
-        return self._put((EVENT, LOG_TOPIC, log_time_ns, level, text, name), LOG_TOPIC)
-
-    def register_topic(self, topic: str, spec: TopicSpec) -> bool:
-        """Enqueue ``spec`` for ``topic``'s later records (a topic outside the contract)."""
-        return self._put((TOPIC, topic, 0, spec), topic)
 
     # -- lifecycle
 

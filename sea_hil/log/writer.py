@@ -151,6 +151,17 @@ class LogSettings:
         if not self.flush_interval > 0:
             raise ValueError(f"flush_interval must be > 0 s, got {self.flush_interval}")
 
+    @classmethod
+    def of(cls, path: Path | str | None, settings: dict[str, Any]) -> LogSettings:
+        """A logger's keyword arguments as settings (``attachments`` any iterable, ``metadata`` None
+        for none)."""
+        settings = dict(settings)
+        if "attachments" in settings:
+            settings["attachments"] = tuple(settings["attachments"] or ())
+        if settings.get("metadata") is None:
+            settings.pop("metadata", None)
+        return cls(path=None if path is None else Path(path), **settings)
+
 
 def rename_no_overwrite(src: Path, dst: Path) -> None:
     """Rename ``src`` to ``dst`` unless ``dst`` exists (:class:`LogError`; ``src`` stays).
@@ -435,7 +446,30 @@ class RecordWriter:
         return attachments
 
 
-class McapLogger:
+class QueueFront:
+    """The enqueue calls both loggers share: each builds one item tuple and hands it to ``_put``.
+
+    Subclasses provide ``_put(item, topic) -> bool`` (False: dropped) and ``log_frame`` (the
+    thread logger queues the ``can.Message`` itself, the process logger a picklable copy).
+    """
+
+    def _put(self, item: tuple[Any, ...], topic: str) -> bool:
+        raise NotImplementedError
+
+    def log(self, topic: str, log_time_ns: int, record: Any, publish_time_ns: int | None = None) -> bool:
+        """Enqueue ``record`` (dict or dataclass) on ``topic``; False if dropped. Never blocks."""
+        return self._put((RECORD, topic, log_time_ns, publish_time_ns, record), topic)
+
+    def event(self, log_time_ns: int, level: str, text: str, name: str = "sea-hil") -> bool:
+        """Enqueue a ``/log`` entry (level DEBUG/INFO/WARNING/ERROR/FATAL)."""
+        return self._put((EVENT, LOG_TOPIC, log_time_ns, level, text, name), LOG_TOPIC)
+
+    def register_topic(self, topic: str, spec: TopicSpec) -> bool:
+        """Enqueue ``spec`` for ``topic``'s later records (a topic outside the contract)."""
+        return self._put((TOPIC, topic, 0, spec), topic)
+
+
+class McapLogger(QueueFront):
     """Bounded-queue MCAP logger with a writer thread; see the module docstring for the policies.
 
     Keyword arguments are those of :class:`LogSettings`; ``backpressure`` makes a full queue
@@ -443,11 +477,7 @@ class McapLogger:
     """
 
     def __init__(self, path: Path | str | None, *, backpressure: bool = False, **settings: Any) -> None:
-        if "attachments" in settings:
-            settings["attachments"] = tuple(settings["attachments"] or ())
-        if settings.get("metadata") is None:
-            settings.pop("metadata", None)
-        self.settings = LogSettings(path=None if path is None else Path(path), **settings)
+        self.settings = LogSettings.of(path, settings)
         self.path = self.settings.path
         self.part_path = None if self.path is None else part_path(self.path)
         self.queue_size = self.settings.queue_size
@@ -479,23 +509,11 @@ class McapLogger:
         self._queue.append(item)
         return True
 
-    def log(self, topic: str, log_time_ns: int, record: Any, publish_time_ns: int | None = None) -> bool:
-        """Enqueue ``record`` (dict or dataclass) on ``topic``; False if dropped. Never blocks."""
-        return self._put((RECORD, topic, log_time_ns, publish_time_ns, record), topic)
-
     def log_frame(self, direction: str, msg: can.Message, log_time_ns: int, *, channel: str = "",
                   e2e: str = "") -> bool:
         """Enqueue a raw frame (``direction`` 'rx' or 'tx'); do not mutate ``msg`` afterwards."""
         topic = RX_TOPIC if direction == "rx" else TX_TOPIC
         return self._put((FRAME, topic, log_time_ns, direction, msg, channel, e2e), topic)
-
-    def event(self, log_time_ns: int, level: str, text: str, name: str = "sea-hil") -> bool:
-        """Enqueue a ``/log`` entry (level DEBUG/INFO/WARNING/ERROR/FATAL)."""
-        return self._put((EVENT, LOG_TOPIC, log_time_ns, level, text, name), LOG_TOPIC)
-
-    def register_topic(self, topic: str, spec: TopicSpec) -> bool:
-        """Enqueue ``spec`` for ``topic``'s later records (a topic outside the contract)."""
-        return self._put((TOPIC, topic, 0, spec), topic)
 
     # -- counters
 
