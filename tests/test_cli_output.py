@@ -158,7 +158,13 @@ def test_sim_in_lockstep_answers_a_host_on_the_development_bus(tmp_path):
     # `sea-hil sim --lockstep`: heartbeats and watchdogs on the wall clock, so `run --bus` brings
     # it up; the plant advances one period per Sync.
     bus_args, _ = dev_bus()
-    sim = subprocess.Popen(sea_hil_command("sim", *bus_args, "--lockstep", "--quiet", "--duration", "60"),
+    # A quiet world (the load at rest, no hand): this test is about the lockstep rig answering,
+    # and a busy machine's bus latency tail can make a moving load's torque loop ring until the
+    # passivity monitor stops the run (docs: the development-bus profile).
+    quiet = tmp_path / "quiet.yaml"
+    quiet.write_text("name: quiet\nduration: 3600\n", encoding="utf-8")
+    sim = subprocess.Popen(sea_hil_command("sim", *bus_args, "--lockstep", "--quiet", "--duration", "60",
+                                           "--scenario", str(quiet)),
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                            stdin=subprocess.DEVNULL, start_new_session=True)
     try:
@@ -174,7 +180,7 @@ def test_sim_in_lockstep_answers_a_host_on_the_development_bus(tmp_path):
         sim.terminate()
         out, _ = sim.communicate(timeout=20)
     assert sim.returncode == 0, out
-    assert "scenario 'free-release' starts" in out, out
+    assert "scenario 'quiet' starts" in out, out
 
 
 def test_replay_reaches_another_listener_on_the_development_bus(tmp_path):

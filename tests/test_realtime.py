@@ -97,10 +97,15 @@ def test_control_thread_stall_is_caught_by_the_stall_watchdog_within_stall_timeo
 
     monkeypatch.setattr(can.interfaces.virtual.VirtualBus, "send", recording_send)
 
-    result = run_session(config, load_scenario("paper-pull-release"),
-                         RunOptions(duration=DURATION, lockstep=False, log_path=tmp_path / "stall.mcap"))
-    s = result.summary
-    assert "start_ns" in stall, "the stall was injected"
+    for attempt in range(3):  # a busy machine's hiccup may stop the run before the stall
+        result = run_session(config, load_scenario("paper-pull-release"),
+                             RunOptions(duration=DURATION, lockstep=False,
+                                        log_path=tmp_path / f"stall-{attempt}.mcap"))
+        s = result.summary
+        if "start_ns" in stall or s.reason not in MACHINE_TIMING_STOPS:
+            break
+        senders.clear()
+    assert "start_ns" in stall, f"the stall was injected (the run ended: {s.reason}: {s.reason_text})"
     assert s.final_state == "SAFE" and s.reason == "STALL", (s.reason, s.reason_text)
     assert s.fault and s.stop_category == 0
 
