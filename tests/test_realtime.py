@@ -50,7 +50,7 @@ def test_realtime_smoke_completes_and_records_timing(tmp_path: Path, record_prop
     # "Completes": the run ends with torque off, normally or -- a wall-clock event this test must
     # not assert on -- by a timing watchdog when this shared VM stalls the process for tens of ms.
     assert s.final_state == "SAFE", (s.reason, s.reason_text)
-    assert s.reason in ("END_OF_RUN", *MACHINE_TIMING_STOPS), (s.reason, s.reason_text)
+    assert s.reason in ("END_OF_RUN", "ACTIVE_BEHAVIOUR", *MACHINE_TIMING_STOPS), (s.reason, s.reason_text)
     if s.reason == "END_OF_RUN":
         assert s.cycles == round(DURATION / config.rig.period)
     assert s.cycles > 0
@@ -59,6 +59,12 @@ def test_realtime_smoke_completes_and_records_timing(tmp_path: Path, record_prop
     assert result.log_path is not None
     timing = Log(result.log_path).messages("/loop/timing")
     assert len(timing) == s.cycles, "one /loop/timing message per control cycle"
+    if s.reason == "ACTIVE_BEHAVIOUR":
+        # The loop is checked stable for command latencies up to rig.bus.command_latency; a busy
+        # machine that sent commands later than that may make the loop active in fact, and then
+        # the passivity monitor is right to stop it. On a punctual run it would be a false alarm.
+        latency = max(m["send"] - m["lateness"] for m in timing)  # Sync out -> command out, s
+        assert latency > config.rig.bus.command_latency, (latency, s.reason_text)
     # Printed (pytest -s) and attached to the JUnit report; never asserted.
     print(f"\nreal-time smoke, {s.cycles} cycles at {config.rig.control_rate:g} Hz: "
           f"lateness {_percentiles_us(s.lateness)}; compute {_percentiles_us(s.compute)}; "
