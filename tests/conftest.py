@@ -64,8 +64,12 @@ CROSSPROCESS_OVERRIDES = ("supervisor.max_missed_samples=40", "supervisor.stall_
                           "supervisor.max_consecutive_overruns=80",
                           "rig.bus.timing_uncertainty=0.005")
 #: stops a scheduling hiccup of the machine can cause in a wall-clock run (missed feedback, stall,
-#: overruns, the amplifier's command timeout); the watchdogs themselves are tested in lockstep
-MACHINE_TIMING_STOPS = ("FEEDBACK_LOST", "STALL", "LOOP_OVERRUN", "EMERGENCY", "AMPLIFIER_FAULT")
+#: overruns, the amplifier's command timeout), and the passivity monitor's: a starved machine sends
+#: commands later than the latency the loop is checked stable for (rig.bus.command_latency), which
+#: can make the loop active in fact (test_realtime's smoke test checks that such a stop was late).
+#: The watchdogs and monitors themselves are tested exactly in lockstep.
+MACHINE_TIMING_STOPS = ("FEEDBACK_LOST", "STALL", "LOOP_OVERRUN", "EMERGENCY", "AMPLIFIER_FAULT",
+                        "ACTIVE_BEHAVIOUR")
 
 
 def machine_timing_stop(output: str) -> str | None:

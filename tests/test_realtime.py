@@ -50,7 +50,7 @@ def test_realtime_smoke_completes_and_records_timing(tmp_path: Path, record_prop
     # "Completes": the run ends with torque off, normally or -- a wall-clock event this test must
     # not assert on -- by a timing watchdog when this shared VM stalls the process for tens of ms.
     assert s.final_state == "SAFE", (s.reason, s.reason_text)
-    assert s.reason in ("END_OF_RUN", "ACTIVE_BEHAVIOUR", *MACHINE_TIMING_STOPS), (s.reason, s.reason_text)
+    assert s.reason in ("END_OF_RUN", *MACHINE_TIMING_STOPS), (s.reason, s.reason_text)
     if s.reason == "END_OF_RUN":
         assert s.cycles == round(DURATION / config.rig.period)
     assert s.cycles > 0
