@@ -2,10 +2,10 @@
 
 Every ``sea-hil run`` discretises the plant and the closed loop (``expm``) and checks which holds
 can be released within P_max (Brent's method).  SciPy has both, but importing ``scipy.linalg``
-and ``scipy.optimize`` takes ~0.25 s, a tenth of a 60 s lockstep run; these ~80 lines take
-nothing to import.  SciPy stays the oracle: ``tests/test_numerics.py`` checks both against
-``scipy.linalg.expm`` and ``scipy.optimize.brentq`` on the rig's own matrices and functions, and
-on random ones.  Analyses that need more (the experiments' fits) still import SciPy where used.
+and ``scipy.optimize`` takes ~0.25 s, about 7 % of a whole 60 s lockstep run; these ~80 lines
+take nothing to import.  SciPy stays the oracle (a test dependency only):
+``tests/test_numerics.py`` checks both against ``scipy.linalg.expm`` and
+``scipy.optimize.brentq`` on the rig's own matrices and functions, and on random ones.
 """
 
 from __future__ import annotations
@@ -50,8 +50,8 @@ def brentq(f: Callable[[float], float], a: float, b: float, *, xtol: float = 2e-
 
     Brent (1973), "Algorithms for Minimization without Derivatives", ch. 4: inverse quadratic
     interpolation and secant steps, falling back to bisection, so it converges whenever bisection
-    would.  Stops when the bracket is narrower than ``xtol + rtol * |x|`` (SciPy's ``brentq`` convention
-    and defaults).  ``ValueError`` if the signs do not bracket a root or ``maxiter`` is reached.
+    would.  Stops when the bracket is narrower than ``xtol + rtol * |x|`` (SciPy's ``brentq``
+    convention and defaults).  ``ValueError`` if the signs do not bracket a root or ``maxiter`` is reached.
     """
     fa, fb = f(a), f(b)
     if fa == 0.0:
