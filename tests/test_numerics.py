@@ -2,7 +2,7 @@
 
 ``expm`` is checked on the matrices a run really exponentiates (the plant's zero-order hold at
 every sub-step length, the closed loops of the stability check) and on random matrices over
-eight decades of norm; ``brentq`` on the release bound's own functions and on classic hard
+eleven decades of norm; ``brentq`` on the release bound's own functions and on classic hard
 cases (a flat root, a jump, a root at an end, tiny values).
 """
 
