@@ -24,17 +24,23 @@ def _raw_values(message: cantools.database.Message) -> st.SearchStrategy[dict[st
     return st.fixed_dictionaries(fields)
 
 
-@pytest.mark.parametrize("name", sorted(MESSAGES))
-@settings(max_examples=150, deadline=None)
-@given(data=st.data())
-def test_packer_encodes_and_decodes_as_cantools_does(name: str, data: st.DataObject) -> None:
-    message = MESSAGES[name]
+def assert_packs_as_cantools(message: cantools.database.can.Message, data: st.DataObject) -> MessagePacker:
+    """Random raw values of every signal: the packer's bytes and values are cantools' own."""
     packer = MessagePacker(message)
     raw = data.draw(_raw_values(message))
     scaled = message.decode(message.encode(raw, scaling=False, strict=False), decode_choices=False)
     payload = message.encode(scaled, strict=False)
     assert packer.encode(scaled) == payload
     assert packer.decode(payload) == message.decode(payload, decode_choices=False)
+    return packer
+
+
+@pytest.mark.parametrize("name", sorted(MESSAGES))
+@settings(max_examples=150, deadline=None)
+@given(data=st.data())
+def test_packer_encodes_and_decodes_as_cantools_does(name: str, data: st.DataObject) -> None:
+    message = MESSAGES[name]
+    packer = assert_packs_as_cantools(message, data)
     some_bytes = data.draw(st.binary(min_size=message.length, max_size=message.length))
     assert packer.decode(some_bytes) == message.decode(some_bytes, decode_choices=False)
 
@@ -73,13 +79,7 @@ OTHER = cantools.database.load_string(
 @settings(max_examples=200, deadline=None)
 @given(data=st.data())
 def test_offsets_integer_scales_and_value_tables_pack_as_cantools_does(data: st.DataObject) -> None:
-    message = OTHER.get_message_by_name("M")
-    packer = MessagePacker(message)
-    raw = data.draw(_raw_values(message))
-    scaled = message.decode(message.encode(raw, scaling=False, strict=False), decode_choices=False)
-    payload = message.encode(scaled, strict=False)
-    assert packer.encode(scaled) == payload
-    assert packer.decode(payload) == message.decode(payload, decode_choices=False)
+    assert_packs_as_cantools(OTHER.get_message_by_name("M"), data)
 
 
 def test_value_tables_are_the_dbcs() -> None:
