@@ -14,7 +14,9 @@ safety:
   release:                     # the release-aware law (modulation: release_aware; docs/controller.md)
     hold_torque_max: 0.0       # Nm; 0 = the largest hold the physical bound lets the reflex release within P_max
     detection_counts: 1        # load encoder counts of motion towards the spring torque that mean "let go"
-    held_speed: 0.3            # rad/s: slower than this the load is held
+    held_speed: 0.3            # rad/s: slower than this the load is held ...
+    held_balance: 0.5          # ... and an external torque (hand, wall) balances >= this share of the spring
+                               # torque (momentum observer): a load set moving from rest is no release
     min_torque: 0.03           # Nm: no reflex below this spring torque
     reflex_kp: 10.0            # Nm/Nm: the reflex nulls the spring torque, tau_m = -kp tau - kd tau_dot ...
     reflex_kd: 0.2             # s: ... clamped to the amplifier's torque
@@ -22,14 +24,22 @@ safety:
     allow_infeasible_hold: false
 torque_loop:                   # chosen with sea_hil.control.stability (docs/controller.md, "Default gains")
   kp: 2.5                      # Nm/Nm: torque-error bandwidth sqrt(k (1 + kp) / B) = 6.9 Hz
-  kd: 0.20                     # s: damps the motor/spring mode (zeta >= 0.1 at D_max of eq. 19, 0.5 ms latency)
+  kd: 0.25                     # s: damps the motor/spring mode (zeta >= 0.1 at D_max of eq. 19, 1 ms latency)
   feedforward_scale: 1.0       # 1 = the full feed-forward of eq. (11)
   higher_derivatives: false    # no load jerk q_ddd in the feed-forward
   load_acceleration: observer  # q_dd in (9) and its feed-forward from the momentum observer; "neglected"
                                # is the paper's simplification: the load bounces (docs/controller.md)
 estimator:
-  velocity_cutoff: 200.0       # Hz; delay h/2 + h(1-a)/a = 2.5 ms at 200 Hz
-  observer_bandwidth: 20.0     # Hz, momentum observer of the load's external torque (q_dd for (9))
+  kind: kalman                 # kalman: a Kalman filter on the SEA model (both encoders, the current);
+                               # difference: backward differences + low-pass (docs/controller.md)
+  kalman:                      # the filter's process noise: what its model of (3)-(4) does not know
+    motor_torque_noise: 0.001  # Nm/sqrt(Hz), white torque on the flywheel (current lag, latency)
+    load_torque_noise: 0.001   # Nm/sqrt(Hz), white torque on the load
+    motor_disturbance_rate: 0.1  # Nm/(s sqrt(Hz)), random walk of a slow flywheel torque (friction)
+    load_disturbance_rate: 0.5   # Nm/(s sqrt(Hz)), random walk of tau_ext (a hand, a contact): the trade-off
+                                 # of chatter against rendering and release (docs/controller.md, "Chatter")
+  velocity_cutoff: 200.0       # Hz, difference: delay h/2 + h(1-a)/a = 2.5 ms at 200 Hz
+  observer_bandwidth: 20.0     # Hz, difference: momentum observer of tau_ext (q_dd for (9))
 monitor:
   window: 1.0                  # s, sliding window of the behaviour classifier
   tolerance: 5.0e-3            # J: quantisation of the balance at rest (1 count of each encoder)

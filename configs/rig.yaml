@@ -35,8 +35,10 @@ bus:
   axis: 0                      # axis number in the low 4 bits of every frame ID
   timing_uncertainty: 0.001    # s, how well the host knows when a command takes effect (latency jitter
                                # of host + bus; the energy monitor and the momentum check allow for it)
-  command_latency: 0.0005      # s, sample -> command in effect, at most: Sync, feedback, compute and
-                               # AmpCommand at 1 Mbit/s (~0.45 ms); the stability check covers 0..this
+  command_latency: 0.001       # s, sample -> command in effect, at most: Sync, feedback and AmpCommand at
+                               # 1 Mbit/s (~0.45 ms) plus the host's compute (p99 ~0.5 ms, Python); the
+                               # stability check covers 0..this, the supervisor stops a run beyond it
+                               # (HOST_TIMING)
   development_bus: "udp_multicast:ff11::5ea"  # what `sea-hil sim` serves while interface is virtual:
                                # python-can's UDP multicast on an interface-local IPv6 group (never
                                # leaves the host); `sea-hil run --bus udp_multicast:ff11::5ea` joins it

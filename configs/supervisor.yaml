@@ -3,6 +3,9 @@ max_missed_samples: 2          # consecutive missing/late/stale/corrupt feedback
 heartbeat_timeout_periods: 3   # node heartbeat timeout, in heartbeat periods (DBC GenMsgCycleTime)
 stall_timeout_periods: 3       # stall watchdog: control thread not fed for this many periods
 max_consecutive_overruns: 5    # consecutive loop overruns before a category 1 stop
+host_timing_cycles: 10         # cycles (of the last 20) whose sample-to-command latency, a late sample's lateness
+                               # included, exceeds rig.bus.command_latency (what check-config verified): cat. 1
+host_timing_action: stop       # stop (HOST_TIMING, category 1) | log (a warning once per run: development bus only)
 feedback_deadline: 0.5         # wait for this cycle's feedback up to this fraction of a period
 energy_margin: 0.10            # energy check: an excursion may deliver 10 % more than the load could receive;
                                # power check: 10 % of P_max x power_excess_window above P_max
@@ -14,6 +17,8 @@ max_velocity: 100.0            # rad/s, fastest believable load or flywheel spee
 max_torque: 3.0                # Nm, largest believable spring torque (plausibility)
 category1_duration: 1.0        # s of damping-only (K = 0) control before torque off
 category1_damping: 0.04        # Nm s/rad during the category 1 stop
+stop_speed: 0.3                # rad/s: a controlled stop (category 1, every normal end) is complete once the
+stop_release_power: 0.5        # load is slower and a torque-off would release <= this share of P_max
 model_check_window: 0.05       # s: motor-side momentum check B dtheta_dot = int (tau_m - tau) dt (eq. 3) ...
 model_check_tolerance: 0.002   # Nm s: ... may be off by this, plus encoder quantisation, friction and ...
 model_check_relative: 0.1      # ... 10 % of the net torque impulse (Kt, B); beyond that an encoder is wrong
@@ -21,7 +26,7 @@ max_error_frames: 10           # CAN error frames tolerated within error_frame_w
 error_frame_window: 1.0        # ... s (error-passive or bus-off of the host's controller: cat. 0 at once)
 max_clock_drift: 0.02          # a node's clock (heartbeat Uptime) may run 2 % off the host's; more = cat. 0
 bringup_timeout: 2.0           # s to wait for each bring-up step
-user_stop_category: 0          # an operator stop (Ctrl-C, SIGTERM): 0 = torque off at once, 1 = controlled
+user_stop_category: 1          # an operator stop (Ctrl-C, SIGTERM): 1 = controlled (unloads within P_max), 0 = torque off
 post_stop_observation: 0.25    # s of Sync with torque off after the stop: the log shows its effect
 policy:                        # a user's policy run through the Python API (docs/api.md)
   budget: 0.3                  # share of a period a policy call may take; slower: result discarded, held, an overrun

@@ -44,7 +44,8 @@ def main(lockstep: bool = True, log: str | Path | None = None) -> dict[str, floa
     power: list[float] = []  # true P_act at every sample of the run
 
     def on_output(out: ControlOutput) -> None:
-        outputs.append((out.t, out.tau_request, out.tau_ref))
+        if out.mode != "stop":  # the policy's cycles (the controlled stop at the end only damps)
+            outputs.append((out.t, out.tau_request, out.tau_ref))
 
     def on_truth(truth: Truth) -> None:
         power.append(truth.P_act)

@@ -78,6 +78,7 @@ def main(lockstep: bool = True, log: str | Path | None = None) -> dict[str, floa
         "energy_max": rig.config.controller.safety.energy_max,
         "ok": float(summary.ok),
         "cycles": float(summary.cycles),
+        "policy_cycles": float(summary.policy_calls),
     }
 
 

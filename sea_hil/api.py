@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import gc
 import math
+import threading
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
@@ -82,7 +83,8 @@ class Summary:
     final_state: str
     stop_category: int | None
     fault: bool
-    cycles: int
+    cycles: int  # control cycles, the controlled stop's at the end included
+    stop_cycles: int  # of them, the controlled stop's (no policy call; the spring unloads)
     duration: float  # s, cycles x period (the run's clock)
     peak_E_p: float
     peak_P_act: float
@@ -156,12 +158,14 @@ class _TruthPeaks:
 class Rig:
     """An open rig (from :func:`open_rig`): run a policy, log your own records, read the summary."""
 
-    def __init__(self, session: Session, truth: _TruthPeaks | None) -> None:
+    def __init__(self, session: Session, truth: _TruthPeaks | None, time_policy: bool = True) -> None:
         self._session = session
         self._truth = truth
+        self._time_policy = time_policy
         self._runner: PolicyRunner | None = None
         self._topics: dict[str, UserTopic] = {}
         self._closed = False
+        self._running = threading.Lock()  # held while run() runs: one run at a time
 
     # -- what the rig is
 
@@ -190,14 +194,14 @@ class Rig:
         """The limits in force (the configuration's, as the controller applies them)."""
         driver = self._session.driver
         assert driver is not None
-        controller = driver.cycle.controller
+        controller = driver.controller
         safety = self.config.controller.safety
         modulated = safety.modulation.value != "off"
         return Limits(modulation=safety.modulation.value,
                       energy_max=safety.energy_max if modulated else math.nan,
                       power_max=safety.power_max if modulated else math.nan,
                       K_max=controller.impedance.K_max, D_max=controller.impedance.D_max,
-                      tau_max=controller.torque_filter.tau_max)
+                      tau_max=controller.filter.tau_max)
 
     # -- running
 
@@ -211,30 +215,44 @@ class Rig:
         again; the log holds every run).  Returns :meth:`summary` of this run; a failed bring-up
         raises :class:`~sea_hil.errors.BringupError`.
         """
+        self._refuse_inside_the_policy("Rig.run", "return End() to end this run")
         if not callable(policy):
             raise TypeError(f"Rig.run: policy must be callable as policy(state, t), got "
                             f"{type(policy).__name__}")
         if duration is not None and (isinstance(duration, bool) or not isinstance(duration, int | float)
                                      or not math.isfinite(duration) or duration <= 0):
             raise ConfigError("Rig.run", "duration", f"{duration!r}: expected a number of seconds > 0")
-        session = self._session
         if self._closed:
             raise RuntimeError("Rig.run: the rig is closed (leave run() inside the with block)")
+        if not self._running.acquire(blocking=False):
+            raise RuntimeError("Rig.run: another run() of this rig is in progress (from another thread); "
+                               "one rig runs one policy at a time")
+        try:
+            return self._run(policy, duration)
+        finally:
+            self._running.release()
+
+    def _run(self, policy: Policy, duration: float | None) -> Summary:
+        session = self._session
         driver = session.driver
         assert driver is not None
         # The policy's time: in lockstep the control thread's CPU time (a machine busy with other
         # work, which pre-empts the thread, does not make a policy slow or a run's numbers differ),
         # in real time the wall clock (a late command is late, whatever made it late).
-        self._runner = PolicyRunner(policy, session.config, driver.cycle.controller,
-                                    perf=time.thread_time if session.lockstep else time.perf_counter)
+        perf = time.thread_time if session.lockstep else time.perf_counter
+        self._runner = PolicyRunner(policy, session.config, driver.controller,
+                                    perf=perf if self._time_policy else _untimed)
         if self._truth is not None:
             self._truth.reset()
-        gc.collect()
-        gc.freeze()  # no collection of the script's objects inside a policy call (as in real time)
-        try:
+        if session.lockstep:  # simulated time: a collection costs time, not a deadline
             session.run(duration, self._runner)
-        finally:
-            gc.unfreeze()
+        else:
+            gc.collect()
+            gc.freeze()  # no collection of the script's objects inside a policy call
+            try:
+                session.run(duration, self._runner)
+            finally:
+                gc.unfreeze()
         if session.bringup_error:
             raise BringupError(session.bringup_error)
         return self.summary()
@@ -259,10 +277,11 @@ class Rig:
             logger = self._session.logger
             if logger is not None:
                 logger.register_topic(topic.topic, topic.spec)
+        values = topic.values(record)  # plain values, or a TypeError naming the field, here
         logger = self._session.logger
         clock = self._session.clock
         if logger is not None and clock is not None:
-            logger.log(topic.topic, clock.wall_ns(), topic.values(record))
+            logger.log(topic.topic, clock.wall_ns(), values)
 
     # -- results
 
@@ -278,7 +297,7 @@ class Rig:
         return Summary(
             ended=run.reason, reason_text=run.reason_text, final_state=run.final_state,
             stop_category=run.stop_category, fault=run.fault, cycles=run.cycles,
-            duration=run.cycles * self.period,
+            stop_cycles=run.stop_cycles, duration=run.cycles * self.period,
             peak_E_p=peaks.get("E_p", 0.0), peak_P_act=peaks.get("P_act", 0.0),
             peak_tau=peaks.get("tau", 0.0), peak_current=peaks.get("current", 0.0),
             true_peak_P_act=truth.P_act if truth is not None and run.cycles else nan,
@@ -296,17 +315,38 @@ class Rig:
     # -- shutdown
 
     def close(self) -> Summary:
-        """Shut down in the guaranteed order (what leaving the ``with`` block does); idempotent."""
+        """Shut down in the guaranteed order (what leaving the ``with`` block does); idempotent.
+
+        From inside the policy it is refused (RuntimeError: the policy's error stops the run);
+        from another thread during a run it asks for an operator stop and waits for the run to
+        end first."""
+        self._refuse_inside_the_policy("Rig.close", "return End(), then close after run() returns")
         if not self._closed:
-            self._closed = True
-            self._session.close()
+            if self._running.locked():  # a run in another thread: stop it, and let it end first
+                self.stop()
+            with self._running:
+                if self._closed:
+                    return self.summary()
+                self._closed = True
+                self._session.close()
         return self.summary()
+
+    def _refuse_inside_the_policy(self, what: str, instead: str) -> None:
+        runner = self._runner
+        if runner is not None and runner.inside():
+            raise RuntimeError(f"{what}: called from inside the policy, which runs on the control thread "
+                               f"within this run; {instead}")
 
     def __enter__(self) -> Rig:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _untimed() -> float:
+    """A stopwatch that never advances: no policy call is slow."""
+    return 0.0
 
 
 def _bus_spec(bus: str | BusSpec | None, bus_options: Mapping[str, Any], config: Config) -> BusSpec | None:
@@ -347,7 +387,8 @@ def open_rig(bus: str | BusSpec | None = None, *, config_dir: str | Path | None 
              overrides: Iterable[str] = (), profiles: Iterable[str] = (),
              bus_options: Mapping[str, Any] | None = None, log_epoch: float | None = None,
              on_output: Callable[[ControlOutput], None] | None = None,
-             on_truth: Callable[[Truth], None] | None = None) -> Rig:
+             on_truth: Callable[[Truth], None] | None = None, frames: bool = True,
+             command_delay: float = 0.0, config: Config | None = None, time_policy: bool = True) -> Rig:
     """Open a rig and bring it up; use it as ``with open_rig(...) as rig:``.
 
     * ``bus``: None = rig.yaml's bus (as shipped, ``virtual``: the built-in virtual rig,
@@ -358,7 +399,9 @@ def open_rig(bus: str | BusSpec | None = None, *, config_dir: str | Path | None 
     * ``config_dir``: rig.yaml, controller.yaml, supervisor.yaml (default: the shipped ones);
       ``profiles``: configs/profiles names applied first, then ``overrides`` (``"key.path=value"``
       as ``--set``), then ``modulation`` (``"on"``, ``"off"``, ``"release-aware"``,
-      ``"dissipative"``, as ``--safety``).
+      ``"dissipative"``, as ``--safety``).  ``config``: a validated configuration to use as it is
+      instead (``profiles``, ``overrides`` and ``modulation`` must then be left out; scenario
+      names are still looked up in ``config_dir``).
     * ``scenario``: the virtual rig's world (hand, walls, pulses, faults; a name of
       configs/scenarios, a path or a Scenario); its reference is what the rig holds until the policy
       asks for something else.  None = a free load at rest.
@@ -369,6 +412,12 @@ def open_rig(bus: str | BusSpec | None = None, *, config_dir: str | Path | None 
       amplifier never sits enabled without commands while the script does something else.
     * ``on_output`` (every cycle's ControlOutput, on the control thread) and ``on_truth`` (the
       built-in rig's ground truth at every sample): observers; keep them cheap.
+    * The built-in rig in lockstep only: ``frames=False`` calls it directly instead of over its
+      in-process CAN bus (the same states, bit for bit, in about half the time; the log then holds
+      no frames); ``command_delay`` (s, below one period) makes each command take effect that long
+      after its sample, as on a real bus; ``time_policy=False`` does not time the policy's calls
+      (no call is ever slow: the run then depends on nothing of the machine, as the safety
+      campaign's episodes and their reproducers need).
 
     Bad arguments raise :class:`~sea_hil.errors.ConfigError` naming the argument; a bus that
     cannot be opened :class:`~sea_hil.errors.BusError`; a failed bring-up
@@ -386,7 +435,13 @@ def open_rig(bus: str | BusSpec | None = None, *, config_dir: str | Path | None 
         if name not in MODULATIONS:
             raise ConfigError("open_rig", "modulation", f"{modulation!r} is not one of {sorted(MODULATIONS)}")
         extra += MODULATIONS[name]
-    config = load_config(directory, extra)
+    if config is None:
+        config = load_config(directory, extra)
+    elif not isinstance(config, Config):
+        raise ConfigError("open_rig", "config", f"{type(config).__name__}: expected a sea_hil Config or None")
+    elif extra:
+        raise ConfigError("open_rig", "config", "a Config is used as it is: leave profiles, overrides and "
+                                                "modulation out (or build the Config with them)")
     world = _scenario(scenario, directory)
     spec = _bus_spec(bus, dict(bus_options or {}), config)
     if lockstep is not None and not isinstance(lockstep, bool):
@@ -398,6 +453,16 @@ def open_rig(bus: str | BusSpec | None = None, *, config_dir: str | Path | None 
                                                   "real time")
     if log is not None and not isinstance(log, str | Path):
         raise ConfigError("open_rig", "log", f"{log!r}: expected a path or None")
+    if not frames and not run_lockstep:
+        raise ConfigError("open_rig", "frames", "False needs the built-in virtual rig in lockstep")
+    if not (isinstance(command_delay, int | float) and 0.0 <= command_delay < config.rig.period):
+        raise ConfigError("open_rig", "command_delay",
+                          f"{command_delay!r}: allowed [0, {config.rig.period}) s")
+    if command_delay and not run_lockstep:
+        raise ConfigError("open_rig", "command_delay", "needs the built-in virtual rig in lockstep")
+    if not time_policy and not run_lockstep:
+        raise ConfigError("open_rig", "time_policy",
+                          "False needs lockstep: in real time a late command is late")
     plant = config.rig.plant
     truth = _TruthPeaks(plant.spring_stiffness, plant.load_inertia) if in_process else None
 
@@ -409,10 +474,11 @@ def open_rig(bus: str | BusSpec | None = None, *, config_dir: str | Path | None 
 
     options = RunOptions(lockstep=run_lockstep, bus=spec, log_path=None if log is None else Path(log),
                          stop=StopRequest(), log_epoch=log_epoch, on_output=on_output,
-                         on_truth=observe_truth if in_process else None)
-    session = Session(config, world, options, bring_up_on_open=run_lockstep)
+                         on_truth=observe_truth if in_process else None, direct=not frames,
+                         command_delay=float(command_delay))
+    session = Session(config, world, options, bring_up_on_open=run_lockstep, guarded=True)
     session.__enter__()
-    rig = Rig(session, truth)
+    rig = Rig(session, truth, time_policy=time_policy)
     if session.bringup_error:
         rig.close()
         raise BringupError(session.bringup_error)

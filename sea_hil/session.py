@@ -24,14 +24,16 @@ from sea_hil.config.model import Config
 from sea_hil.config.scenario import Scenario
 from sea_hil.control.controller import ControlOutput, resolve_held
 from sea_hil.control.reference import ReferenceTrajectory
-from sea_hil.errors import BringupError
+from sea_hil.errors import BringupError, ConfigError
 from sea_hil.host.bus import BusSpec
 from sea_hil.host.clock import LockstepClock, RealTimeClock, RealtimeSettings
 from sea_hil.host.driver import Driver
 from sea_hil.host.lockstep import InProcessChannel, LockstepBus
+from sea_hil.host.native import NativeTransport
 from sea_hil.host.policy import PolicyRunner
 from sea_hil.host.signals import StopRequest
 from sea_hil.host.stats import RunSummary
+from sea_hil.host.transport import Transport
 from sea_hil.log.live import LiveSettings
 from sea_hil.log.process import ProcessMcapLogger
 from sea_hil.resources import DBC_PATH
@@ -63,6 +65,11 @@ class RunOptions:
     on_output: Callable[[ControlOutput], None] | None = None
     #: in-process rig only: called with the rig's ground truth at every sample, on the rig's side
     on_truth: Callable[[Truth], None] | None = None
+    #: lockstep in-process rig only: call the virtual rig directly, without a bus
+    #: (:class:`~sea_hil.direct_rig.DirectRig`: the same states, no frames to log; campaigns)
+    direct: bool = False
+    #: lockstep in-process rig only: s after a sample at which its command takes effect (0: at once)
+    command_delay: float = 0.0
 
 
 @dataclass
@@ -148,14 +155,16 @@ class Session:
     """
 
     def __init__(self, config: Config, scenario: Scenario, options: RunOptions,
-                 bring_up_on_open: bool = True) -> None:
+                 bring_up_on_open: bool = True, guarded: bool = False) -> None:
         """``bring_up_on_open`` False: the bring-up runs at the start of :meth:`run` (a real-time
-        rig then never sits enabled without commands while the caller does something else)."""
+        rig then never sits enabled without commands while the caller does something else);
+        ``guarded``: a policy will run (a scenario's "held" start holds no more than its filter)."""
         self.config = config
         self.bring_up_on_open = bring_up_on_open
         self.brought_up = False
         self.options = options
-        self.scenario = resolve_held(scenario, config)  # a "held" start: the law in force's hold torque
+        # a "held" start: the hold torque of the law in force (and of the policy's filter)
+        self.scenario = resolve_held(scenario, config, guarded)
         self.in_process = options.bus is None
         self.lockstep = options.lockstep and self.in_process
         self.logger: ProcessMcapLogger | None = None
@@ -185,12 +194,20 @@ class Session:
         self.close()
 
     def _open(self) -> None:
+        from sea_hil.direct_rig import DirectRig
         from sea_hil.rig.virtual_rig import VirtualRig
 
         config, options, scenario = self.config, self.options, self.scenario
         self._wall_start = time.monotonic()
         lockstep = self.lockstep
-        if self.in_process:
+        direct = options.direct
+        if (direct or options.command_delay) and not lockstep:
+            raise ConfigError("RunOptions", "direct" if direct else "command_delay",
+                              "needs the in-process virtual rig in lockstep")
+        rig_bus: can.BusABC | None = None
+        if direct:
+            interface, channel = "direct", "in-process"
+        elif self.in_process:
             # a private channel per session (parallel runs never share a bus); logged as "in-process"
             interface, channel = "virtual", "in-process"
             if lockstep:
@@ -210,7 +227,8 @@ class Session:
             epoch_ns = time.time_ns() if options.log_epoch is None else round(options.log_epoch * 1e9)
             # a reproducible log holds no machine-dependent number: compute times are not measured
             clock = LockstepClock(epoch_ns=epoch_ns,
-                                  perf=time.perf_counter if options.log_epoch is None else _no_stopwatch)
+                                  perf=time.perf_counter if options.log_epoch is None else _no_stopwatch,
+                                  delay=options.command_delay)
         else:
             clock = RealTimeClock()
         self.clock = clock
@@ -218,34 +236,42 @@ class Session:
             self.logger = _open_logger(options.log_path, config, scenario, interface, channel, clock,
                                        reproducible=options.log_epoch is not None, live=options.live)
         logger = self.logger
-        if self.in_process:
-            assert rig_bus is not None
-            lg = logger
+        lg = logger
+        observe_truth = options.on_truth
 
-            observe_truth = options.on_truth
+        def on_truth(truth: Truth) -> None:
+            if lg is not None:
+                lg.log("/sim/truth", clock.wall_ns(), truth)
+            if observe_truth is not None:
+                observe_truth(truth)
 
-            def on_truth(truth: Truth) -> None:
-                if lg is not None:
-                    lg.log("/sim/truth", clock.wall_ns(), truth)
-                if observe_truth is not None:
-                    observe_truth(truth)
+        def on_event(t: float, level: str, text: str) -> None:
+            if lg is not None:
+                lg.event(clock.wall_ns(), level, text, name="virtual-rig")
 
-            def on_event(t: float, level: str, text: str) -> None:
-                if lg is not None:
-                    lg.event(clock.wall_ns(), level, text, name="virtual-rig")
-
-            rig = self._rig = VirtualRig(rig_bus, config, scenario, lockstep=lockstep,
-                                         clock=clock.now if lockstep else time.monotonic,
-                                         on_truth=on_truth, on_event=on_event)
-            if isinstance(clock, LockstepClock):
-                # simulated time: the rig runs when the host sends or waits (no thread)
-                clock.on_advance.append(rig.pump)
-                host_bus = self._host_bus = LockstepBus(host_bus, clock, rig.pump, step=config.rig.period / 5)
-            else:
-                rig.start()
-        driver = self.driver = Driver(host_bus, config, clock=clock, logger=logger,
+        transport: Transport
+        if direct:
+            assert isinstance(clock, LockstepClock)
+            transport = DirectRig(config, scenario, clock, on_truth=on_truth, on_event=on_event,
+                                  command_delay=options.command_delay)
+        else:
+            if self.in_process:
+                assert rig_bus is not None
+                rig = self._rig = VirtualRig(rig_bus, config, scenario, lockstep=lockstep,
+                                             clock=clock.now if lockstep else time.monotonic,
+                                             on_truth=on_truth, on_event=on_event,
+                                             command_delay=options.command_delay)
+                if isinstance(clock, LockstepClock):
+                    # simulated time: the rig runs when the host sends or waits (no thread)
+                    clock.on_advance.append(rig.pump)
+                    host_bus = self._host_bus = LockstepBus(host_bus, clock, rig.pump,
+                                                            step=config.rig.period / 5)
+                else:
+                    rig.start()
+            transport = NativeTransport(host_bus, config, clock, logger=logger,
+                                        channel=f"{interface}:{channel}")
+        driver = self.driver = Driver(transport, config, clock=clock, logger=logger,
                                       reference=ReferenceTrajectory(scenario.config.reference),
-                                      channel=f"{interface}:{channel}",
                                       realtime=None if lockstep else options.realtime)
         driver.on_output = options.on_output
         if logger is not None:
@@ -290,18 +316,15 @@ class Session:
         self.runs += 1
         if not self.bring_up():
             return self.summary
-        self.driver.cycle.policy = policy
+        self.driver.use_policy(policy)
         self.summary = _run_in_thread(self.driver, self.scenario.duration if duration is None else duration,
                                       self.options.stop or StopRequest())
         return self.summary
 
     def _prepare_next_run(self) -> None:
         """After a run: SAFE -> BRINGUP (explicit reset), a fresh controller, bring-up on next."""
-        driver = self.driver
-        assert driver is not None
-        driver.supervisor.reset(driver.clock.now() - driver.link.t0, cause_gone=True)
-        driver.cycle.controller.reset()
-        driver.cycle.policy = None
+        assert self.driver is not None
+        self.driver.prepare_next_run()
         self.brought_up = False
         self.summary = RunSummary()
 
@@ -327,7 +350,8 @@ class Session:
                 self._rig.stop()
             try:
                 if self.logger is not None:
-                    log_path = self.logger.close()
+                    cycles = self.driver.cycles_logged if self.driver is not None else 0
+                    log_path = self.logger.close(stats={"cycles": str(cycles)})
                     dropped = self.logger.dropped  # after close: a writer process reports its drops then
             finally:
                 if self._host_bus is not None:
@@ -382,7 +406,7 @@ def _run_in_thread(driver: Driver, duration: float, request: StopRequest) -> Run
         except KeyboardInterrupt:
             request.request()
         if request.hurry.is_set() and give_up is None:
-            driver.link.disable_from_watchdog()  # torque off now, whatever the control thread does
+            driver.torque_off_now()  # whatever the control thread does
             give_up = time.monotonic() + HURRY_GRACE
         if give_up is not None and time.monotonic() > give_up:
             break

@@ -59,17 +59,21 @@ REALTIME_OVERRIDES = ("supervisor.max_missed_samples=10", "supervisor.max_consec
 #: stall timeout;
 #: and the energy monitor and momentum check told how uncertain the moment a command takes effect is over that
 #: websocket (up to a period, not the 1 ms of a CAN bus), so it judges the energy balance with the
-#: transport's real timing instead of reporting its latency as active behaviour.
+#: transport's real timing instead of reporting its latency as active behaviour; the websocket's 1-2 ms
+#: command latency is beyond what the loop is verified for, so the host-timing monitor only warns (as
+#: the development-bus profile has it).
 CROSSPROCESS_OVERRIDES = ("supervisor.max_missed_samples=40", "supervisor.stall_timeout_periods=40",
+                          "supervisor.host_timing_action=log",
                           "supervisor.max_consecutive_overruns=80",
                           "rig.bus.timing_uncertainty=0.005")
 #: stops a scheduling hiccup of the machine can cause in a wall-clock run (missed feedback, stall,
 #: overruns, the amplifier's command timeout), and the passivity monitor's: a starved machine sends
 #: commands later than the latency the loop is checked stable for (rig.bus.command_latency), which
 #: can make the loop active in fact (test_realtime's smoke test checks that such a stop was late).
+#: HOST_TIMING is the monitor of exactly that: the loop's latency left the verified range.
 #: The watchdogs and monitors themselves are tested exactly in lockstep.
-MACHINE_TIMING_STOPS = ("FEEDBACK_LOST", "STALL", "LOOP_OVERRUN", "EMERGENCY", "AMPLIFIER_FAULT",
-                        "ACTIVE_BEHAVIOUR")
+MACHINE_TIMING_STOPS = ("FEEDBACK_LOST", "STALL", "LOOP_OVERRUN", "HOST_TIMING", "EMERGENCY",
+                        "AMPLIFIER_FAULT", "ACTIVE_BEHAVIOUR")
 
 
 def machine_timing_stop(output: str) -> str | None:

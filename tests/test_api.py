@@ -59,6 +59,13 @@ def assert_commands_within_limits(rig: sea_hil.Rig, outputs: list[ControlOutput]
             assert out.E_p <= limits.energy_max * (1 + 1e-9), out
 
 
+def load_energy_peak(rig: sea_hil.Rig, truth: list[Truth]) -> float:
+    """J: the largest energy of the load and the spring, M q_dot^2 / 2 + tau^2 / 2k, on the true state
+    (docs/api.md's energy guarantee: within E_max (1 + energy_margin) with no external torque)."""
+    M, k = rig.config.rig.plant.load_inertia, rig.config.rig.plant.spring_stiffness
+    return max(0.5 * M * tr.q_dot ** 2 + 0.5 * tr.tau ** 2 / k for tr in truth)
+
+
 def random_policy(seed: int):
     rng = random.Random(seed)
 
@@ -106,15 +113,15 @@ def test_a_reference_with_absurd_derivatives_keeps_the_true_energies_within_e_ma
     with sea_hil.open_rig(log=tmp_path / "ref.mcap", **rec.kwargs()) as rig:
         summary = rig.run(maximal_reference, duration=3.0)
     assert summary.ok
-    assert summary.true_peak_spring_energy <= rig.limits.energy_max
-    assert summary.true_peak_kinetic_energy <= rig.limits.energy_max
+    energy_bound = rig.limits.energy_max * (1 + rig.config.supervisor.energy_margin)
+    assert load_energy_peak(rig, rec.truth) <= energy_bound
     assert_commands_within_limits(rig, rec.outputs)
     ended_disabled_with_a_complete_log(tmp_path / "ref.mcap")
-    # The paper's law bounds the power released relative to q* (eq. 19), not the work of q*'s own
-    # motion (tracking); with the release-aware law the supervisor's power check stops such a run.
-    with sea_hil.open_rig(modulation="release-aware") as rig:
+    # the energy/power filter holds the power too, with either law (before the filter, the paper's
+    # law let q*'s own motion drive the load past P_max and only the supervisor stopped it)
+    with sea_hil.open_rig(modulation="release-aware", **rec.kwargs()) as rig:
         aware = rig.run(maximal_reference, duration=3.0)
-    assert aware.ended == "POWER_LIMIT" and aware.stop_category == 1
+    assert aware.ok and aware.true_peak_P_act <= 1.1 * rig.limits.power_max
 
 
 def test_maximal_torque_requests_keep_the_true_energy_and_power_within_the_limits(tmp_path: Path):
@@ -123,8 +130,7 @@ def test_maximal_torque_requests_keep_the_true_energy_and_power_within_the_limit
         summary = rig.run(maximal_torque, duration=3.0)
     assert summary.ok
     limits, sup = rig.limits, rig.config.supervisor
-    assert summary.true_peak_spring_energy <= limits.energy_max
-    assert summary.true_peak_kinetic_energy <= limits.energy_max
+    assert load_energy_peak(rig, rec.truth) <= limits.energy_max * (1 + sup.energy_margin)
     h = rig.period
     excess = [max(0.0, tr.P_act - limits.power_max) * h for tr in rec.truth]
     n = round(sup.power_excess_window / h)
@@ -137,7 +143,7 @@ def test_maximal_torque_requests_keep_the_true_energy_and_power_within_the_limit
 
 @pytest.mark.parametrize(("bad", "words"), [
     (lambda state, t: Torque(math.nan), "tau = nan is not finite"),
-    (lambda state, t: "more torque", "returned str"),
+    (lambda state, t: "more torque", "returned 'more torque'; expected a Reference"),
     (lambda state, t: 1 / 0, "ZeroDivisionError"),
     (lambda state, t: Impedance(K=-1.0, D=0.0), "both must be >= 0"),
 ])
@@ -193,7 +199,8 @@ def test_a_slow_policy_is_discarded_counted_as_overruns_and_stopped_with_categor
     assert summary.ended == "LOOP_OVERRUN" and summary.stop_category == 1
     assert summary.policy_slow == max_overruns and summary.policy_holds >= max_overruns
     assert all(out.mode != "torque" for out in rec.outputs)
-    stopping = [out for out in rec.outputs if out.t > 0.5 + max_overruns * rig.period]
+    # the fifth slow call (at 0.5 s + 4 periods) trips the stop; every cycle after it runs the stop mode
+    stopping = [out for out in rec.outputs if out.t >= 0.5 + max_overruns * rig.period - 1e-9]
     assert stopping and all(out.mode == "stop" for out in stopping)  # the supervisor overrides
     assert summary.true_final_current == 0.0
     ended_disabled_with_a_complete_log(tmp_path / "slow.mcap")
@@ -210,8 +217,10 @@ def test_the_policy_ends_the_run_normally_and_none_holds():
 
     with sea_hil.open_rig() as rig:
         summary = rig.run(policy, duration=5.0)
-    assert summary.ok and summary.ended == "END_OF_RUN" and summary.reason_text == "target reached"
-    assert summary.cycles == round(1.0 / rig.period) + 1
+    assert summary.ok and summary.ended == "END_OF_RUN" and summary.reason_text.startswith("target reached;")
+    assert "controlled stop complete" in summary.reason_text and summary.stop_category == 1
+    calls = round(1.0 / rig.period) + 1
+    assert summary.policy_calls == calls and calls < summary.cycles < calls + round(0.5 / rig.period)
     assert seen[-1] == 0.3 and summary.policy_holds > 0
 
 
@@ -233,8 +242,8 @@ def test_the_state_the_policy_sees():
     assert first.t == 0.0 and last.t == pytest.approx(0.2 - rig.period)
     assert first.energy_max == rig.limits.energy_max and first.tau_max == rig.limits.tau_max
     assert first.period == rig.period and first.budget == pytest.approx(0.3 * rig.period)
-    assert dataclasses.is_dataclass(first)
-    with pytest.raises(dataclasses.FrozenInstanceError):
+    assert isinstance(first, tuple) and hasattr(first, "_fields")  # an immutable named tuple
+    with pytest.raises(AttributeError):
         first.q = 0.0  # type: ignore[misc]
 
 
@@ -300,7 +309,8 @@ def test_run_arguments_and_runs_one_after_another(tmp_path: Path):
         second = rig.run(policy, duration=0.3)  # raises at once: EXCEPTION
         third = rig.run(policy, duration=0.3)  # brought up again after the error stop
     assert (first.ended, second.ended, third.ended) == ("END_OF_RUN", "EXCEPTION", "END_OF_RUN")
-    assert first.cycles == third.cycles == 60 and second.cycles == 1
+    # the same world from t = 0 each time: 60 cycles of the policy, then the controlled stop
+    assert first.cycles == third.cycles > 60 and second.cycles == 1
     assert starts[0] == starts[2]  # the world started again at each bring-up
     assert rig.summary().log_path == tmp_path / "runs.mcap"
     ended_disabled_with_a_complete_log(tmp_path / "runs.mcap")

@@ -125,8 +125,10 @@ def test_the_development_profile_is_valid_and_only_widens_timing():
     keys = {o.split("=", 1)[0] for o in overrides}
     assert keys <= {"supervisor.feedback_deadline", "supervisor.max_missed_samples",
                     "supervisor.stall_timeout_periods", "supervisor.max_consecutive_overruns",
-                    "rig.amplifier.command_timeout", "rig.bus.timing_uncertainty"}, keys
+                    "rig.amplifier.command_timeout", "rig.bus.timing_uncertainty",
+                    "supervisor.host_timing_action"}, keys
     s, d = shipped.supervisor, dev.supervisor
+    assert d.host_timing_action.value == "log"  # the transport is slower than any verified latency
     assert d.feedback_deadline >= s.feedback_deadline
     assert d.max_missed_samples >= s.max_missed_samples
     assert d.stall_timeout_periods >= s.stall_timeout_periods

@@ -60,10 +60,12 @@ def test_clean_bringup_run_and_shutdown(tmp_path):
     s = result.summary
     assert result.ok and not result.bringup_error
     assert s.final_state == "SAFE" and s.reason == "END_OF_RUN" and not s.fault
-    assert s.cycles == round(DURATION / config.rig.period)
+    # the end is a controlled stop: the load is at rest and the spring unloaded, so it takes a cycle
+    assert s.cycles == round(DURATION / config.rig.period) + 1 and s.stop_category == 1
     assert s.missed_feedback == 0 and s.overruns == 0 and not s.rejected_frames
     states = [st for _, st, _, _ in s.transitions]
-    assert states == ["BRINGUP", "RUNNING", "SAFE"]
+    assert states == ["BRINGUP", "RUNNING", "STOPPING", "SAFE"]
+    assert "controlled stop complete" in s.reason_text
     # The last command the host sent disables the amplifier.
     tx = log.messages("/can/decoded/AmpCommand")
     assert tx[-1]["Enable"] in ("DISABLE", 0)
@@ -208,7 +210,6 @@ def test_feedback_loss_bridges_max_missed_samples_then_stops(tmp_path):
 
 
 def test_injected_active_behaviour_runs_a_strictly_dissipative_stop_then_torque_off(tmp_path, monkeypatch):
-    import dataclasses
 
     from sea_hil.control import controller as controller_module
 
@@ -216,10 +217,16 @@ def test_injected_active_behaviour_runs_a_strictly_dissipative_stop_then_torque_
 
     def step(self, sample, *, stop=False):
         out = original(self, sample, stop=stop)
-        return dataclasses.replace(out, active=True) if sample.t >= FAULT_AT and not stop else out
+        return out._replace(active=True) if sample.t >= FAULT_AT and not stop else out
 
     monkeypatch.setattr(controller_module.SafetyController, "step", step)
-    config, result, log = run(tmp_path, base_scenario(duration=3.0))
+    # a hand drags the load through the stop, so it is not at rest: the damping phase lasts its
+    # full category1_duration
+    scenario = scenario_from_mapping("dragged", {
+        "duration": 3.0, "initial_state": {"q": 0.0},
+        "hand": {"stiffness": 20.0, "damping": 0.2,
+                 "grabs": [{"start": 0.0, "target": 5.0, "reach_time": 2.5, "release": 2.9}]}})
+    config, result, log = run(tmp_path, scenario)
     s = result.summary
     assert s.reason == "ACTIVE_BEHAVIOUR" and s.stop_category == 1 and s.final_state == "SAFE"
     assert not result.ok, "a stop the user did not inject on purpose is a failed run"

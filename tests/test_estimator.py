@@ -1,4 +1,5 @@
-"""Counts -> q, theta, tau; the velocity filter and its stated delay."""
+"""The difference estimator (``estimator.kind: difference``): counts -> q, theta, tau; the velocity
+filter and its stated delay.  The Kalman filter: tests/test_kalman.py."""
 
 import math
 
@@ -6,13 +7,14 @@ import pytest
 
 from sea_hil.config.loading import load_config
 from sea_hil.config.model import LoadAcceleration
-from sea_hil.control.estimator import StateEstimator, velocity_delay
+from sea_hil.control.estimator import DifferenceEstimator, velocity_delay
 
-CFG = load_config()
+CFG = load_config(overrides=["controller.estimator.kind=difference"])
+DIFF = CFG.controller.estimator
 
 
 def test_counts_to_angles_and_torque():
-    est = StateEstimator(CFG.rig, CFG.controller.estimator, False)
+    est = DifferenceEstimator(CFG.rig, DIFF, False)
     est.update_counts(7500, 1000)  # one flywheel turn (2000 * 3.75), half a load turn
     assert est.theta == pytest.approx(2 * math.pi)
     assert est.q == pytest.approx(math.pi)
@@ -21,7 +23,7 @@ def test_counts_to_angles_and_torque():
 
 def test_ramp_velocity_converges_without_error():
     h = CFG.rig.period
-    est = StateEstimator(CFG.rig, CFG.controller.estimator, False)
+    est = DifferenceEstimator(CFG.rig, DIFF, False)
     v = 2.0
     for n in range(200):
         est.update(1.0 - 0.5 * v * n * h, v * n * h)  # the flywheel from 1 rad backwards at v / 2
@@ -41,7 +43,7 @@ def test_velocity_lags_a_constant_acceleration_by_the_stated_delay():
     h = CFG.rig.period
     f_c = CFG.controller.estimator.velocity_cutoff
     expected = h / 2 + h / math.expm1(2 * math.pi * f_c * h)
-    est = StateEstimator(CFG.rig, CFG.controller.estimator, False)
+    est = DifferenceEstimator(CFG.rig, DIFF, False)
     acc = 3.0  # rad/s^2
     n_end = 400
     for n in range(n_end + 1):
@@ -56,7 +58,7 @@ def test_bridging_extrapolates():
     # rates are held and the observer integrates its model (M q_ddot = tau + tau_ext)
     h = CFG.rig.period
     k = CFG.rig.plant.spring_stiffness
-    est = StateEstimator(CFG.rig, CFG.controller.estimator, False)
+    est = DifferenceEstimator(CFG.rig, DIFF, False)
     for n in range(100):
         est.update(0.5 * n * h, n * h)
     q, theta, q_dot, theta_dot = est.q, est.theta, est.q_dot, est.theta_dot
@@ -70,7 +72,7 @@ def test_bridging_extrapolates():
 
 
 def test_a_missing_first_sample_is_not_bridged():
-    est = StateEstimator(CFG.rig, CFG.controller.estimator, False)
+    est = DifferenceEstimator(CFG.rig, DIFF, False)
     est.update(1.0, 2.0, valid=False)  # nothing to extrapolate from
     assert (est.q, est.theta, est.tau, est.momentum_integral) == (0.0, 0.0, 0.0, 0.0)
     est.update(0.3, 0.1)  # the first valid sample initialises, with zero rates
@@ -84,7 +86,7 @@ def test_first_sample_then_one_step_gives_the_filtered_difference_quotient():
     h = CFG.rig.period
     k = CFG.rig.plant.spring_stiffness
     a = 1 - math.exp(-2 * math.pi * CFG.controller.estimator.velocity_cutoff * h)
-    est = StateEstimator(CFG.rig, CFG.controller.estimator, False)
+    est = DifferenceEstimator(CFG.rig, DIFF, False)
     est.update(0.0, 0.0)
     est.update(0.02, 0.01)
     assert est.q_dot == pytest.approx(a * 0.01 / h)
@@ -98,14 +100,14 @@ def test_measured_intervals_set_the_difference_and_the_filter():
     h = CFG.rig.period
     w = 2 * math.pi * CFG.controller.estimator.velocity_cutoff
     for dt in (0.5 * h, 2.0 * h):
-        est = StateEstimator(CFG.rig, CFG.controller.estimator, False)
+        est = DifferenceEstimator(CFG.rig, DIFF, False)
         est.update(0.0, 0.0)
         est.update(0.0, 0.01, dt=dt)
         assert est.q_dot == pytest.approx((1 - math.exp(-w * dt)) * 0.01 / dt)
         for n in range(2, 300):  # a ramp sampled every dt: the estimate converges to its slope
             est.update(0.0, 0.01 * n, dt=dt)
         assert est.q_dot == pytest.approx(0.01 / dt, rel=1e-9)
-    est = StateEstimator(CFG.rig, CFG.controller.estimator, False)
+    est = DifferenceEstimator(CFG.rig, DIFF, False)
     est.update(0.0, 0.0)
     est.update(0.0, 0.01, dt=h)  # dt = h: the same as no dt
     assert est.q_dot == pytest.approx((1 - math.exp(-w * h)) * 0.01 / h)
@@ -118,7 +120,7 @@ def test_observer_integrates_over_the_measured_interval():
     M = CFG.rig.plant.load_inertia
     k = CFG.rig.plant.spring_stiffness
     ko = 2 * math.pi * CFG.controller.estimator.observer_bandwidth
-    est = StateEstimator(CFG.rig, CFG.controller.estimator, False)
+    est = DifferenceEstimator(CFG.rig, DIFF, False)
     est.update(0.1, 0.0)  # tau = 0.1 k
     S0 = est.momentum_integral
     dt = 2.0 * h
@@ -132,14 +134,14 @@ def test_observer_estimates_the_load_acceleration_free_and_held():
     # -tau and the load acceleration estimate goes to 0
     h = CFG.rig.period
     M = CFG.rig.plant.load_inertia
-    est = StateEstimator(CFG.rig, CFG.controller.estimator, False)
+    est = DifferenceEstimator(CFG.rig, DIFF, False)
     for _ in range(400):
         est.update(0.05, 0.0)  # load held against the deflected spring
     assert est.tau_ext == pytest.approx(-est.tau, rel=1e-3)
     assert est.q_ddot_observed == pytest.approx(0.0, abs=1e-3 * est.tau / M)
     assert est.load_acceleration(LoadAcceleration.OBSERVER) == est.q_ddot_observed
     assert est.load_acceleration(LoadAcceleration.NEGLECTED) == 0.0
-    est = StateEstimator(CFG.rig, CFG.controller.estimator, False)
+    est = DifferenceEstimator(CFG.rig, DIFF, False)
     acc = 2.0
     for n in range(400):  # the load accelerates exactly as the spring torque says
         t = n * h
@@ -153,8 +155,8 @@ def test_higher_derivatives_follow_a_cubic():
     # q = c t^3 / 6: q_ddot -> c (t - delays), q_dddot -> c; without the option both stay 0
     h = CFG.rig.period
     c = 6.0
-    est = StateEstimator(CFG.rig, CFG.controller.estimator, True)
-    off = StateEstimator(CFG.rig, CFG.controller.estimator, False)
+    est = DifferenceEstimator(CFG.rig, DIFF, True)
+    off = DifferenceEstimator(CFG.rig, DIFF, False)
     n_end = 600
     for n in range(n_end + 1):
         q = c * (n * h) ** 3 / 6
@@ -169,13 +171,14 @@ def test_higher_derivatives_follow_a_cubic():
 
 def test_memory_round_trips_and_sets_the_torques():
     k = CFG.rig.plant.spring_stiffness
-    est = StateEstimator(CFG.rig, CFG.controller.estimator, True)
+    est = DifferenceEstimator(CFG.rig, DIFF, True)
     values = (0.1, 0.3, 1.0, 2.5, 3.0, 4.0, 0.01, -0.02)
     est.set_memory(values)
     assert est.memory() == values
     assert est.tau == pytest.approx(k * 0.2) and est.tau_dot == pytest.approx(k * 1.5)
     est.update(0.3, 0.1, valid=False)  # set_memory counts as a valid sample: bridging extrapolates
     assert est.q == pytest.approx(0.1 + 1.0 * CFG.rig.period)
-    assert StateEstimator.memory_in_use(False, LoadAcceleration.NEGLECTED) == (0, 1, 2, 3)
-    assert StateEstimator.memory_in_use(True, LoadAcceleration.OBSERVER) == (0, 1, 2, 3, 4, 5, 6, 7)
-    assert StateEstimator.memory_in_use(False, LoadAcceleration.OBSERVER) == (0, 1, 2, 3, 6, 7)
+    lower = DifferenceEstimator(CFG.rig, DIFF, False)
+    assert lower.memory_in_use(LoadAcceleration.NEGLECTED) == (0, 1, 2, 3)
+    assert est.memory_in_use(LoadAcceleration.OBSERVER) == (0, 1, 2, 3, 4, 5, 6, 7)
+    assert lower.memory_in_use(LoadAcceleration.OBSERVER) == (0, 1, 2, 3, 6, 7)

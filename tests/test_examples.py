@@ -49,7 +49,7 @@ def test_sine_tracking_tracks_within_the_friction_bound_and_logs_its_own_topic(t
     log = Log(tmp_path / "sine.mcap")
     assert log.complete
     rows = log.messages("/user/tracking")
-    assert len(rows) == numbers["cycles"]  # one record per cycle of the run
+    assert len(rows) == numbers["policy_cycles"]  # one record per cycle the policy ran
     assert {"t", "q_ref", "q", "error"} <= set(rows[0])
     found = scan(tmp_path / "sine.mcap")
     for channel in found.channels.values():

@@ -120,7 +120,8 @@ def test_every_message_validates_against_the_schema_stored_for_its_channel(run: 
 
 def test_per_cycle_topics_have_one_message_per_control_cycle(run: LoggedRun):
     cycles = run.result.summary.cycles
-    assert cycles == round(DURATION / run.config.rig.period)
+    # the run's cycles, then those of its controlled stop (the load at rest: a few)
+    assert round(DURATION / run.config.rig.period) < cycles < round((DURATION + 0.5) / run.config.rig.period)
     for topic in PER_CYCLE_TOPICS:
         assert len(run.topics[topic]) == cycles, topic
     timing_cycles = [r["cycle"] for r in run.topics["/loop/timing"]]
@@ -184,7 +185,7 @@ def test_sea_hil_inspect_reports_the_log_complete_with_the_supervisor_transition
     assert "COMPLETE" in out and "INCOMPLETE" not in out and "PROBLEM" not in out, out
     transitions = out.split("supervisor transitions:")[1]
     states = [state for _, state, _, _ in run.result.summary.transitions]
-    assert states == ["BRINGUP", "RUNNING", "SAFE"]
+    assert states == ["BRINGUP", "RUNNING", "STOPPING", "SAFE"]
     for state in states[1:]:
         assert f"-> {state}" in transitions, transitions
     assert "END_OF_RUN" in transitions or "end of run" in transitions, transitions

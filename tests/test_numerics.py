@@ -47,6 +47,7 @@ def test_expm_of_the_stability_checks_closed_loops_matches_scipy(monkeypatch):
 
     monkeypatch.setattr(model, "expm", recording)
     config = load_config()
+    check_stability.cache_clear()  # memoised: run it for real
     check_stability(config)
     assert len(seen) > 10
     for a in seen:

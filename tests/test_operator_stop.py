@@ -81,7 +81,12 @@ def signal_and_wait(proc: Proc, sig: int, record_property, *, second_after: floa
     return took
 
 
-def check_stopped_by_the_operator(proc: Proc, log_path: Path, sig: int, category: int = 0) -> Log:
+#: the shipped operator stop's category (1: a controlled stop; docs/api.md, "How a run ends")
+SHIPPED_CATEGORY = load_config().supervisor.user_stop_category
+
+
+def check_stopped_by_the_operator(proc: Proc, log_path: Path, sig: int,
+                                  category: int = SHIPPED_CATEGORY) -> Log:
     out = proc.output()
     assert proc.popen.returncode == 128 + sig, out
     assert "Traceback" not in out, out
@@ -199,13 +204,13 @@ def test_a_hurried_stop_is_the_operators_even_when_the_rig_reports_the_disable_f
         hurry_at = stop_at + cycles_after_stop * config.rig.period
 
         def shell() -> None:
-            now = clock.now() - driver.link.t0
+            now = clock.now() - driver.transport.t0
             if not fired and now >= stop_at:
                 request.request()  # the first ^C: a category-1 (controlled) stop
                 fired.append(now)
             elif len(fired) == 1 and now >= hurry_at:
                 request.request()  # the second ^C ...
-                driver.link.disable_from_watchdog()  # ... and the shell's immediate disable
+                driver.torque_off_now()  # ... and the shell's immediate disable
                 fired.append(now)
 
         clock.on_advance.insert(0, shell)  # before the rig is pumped: it answers with DISABLED

@@ -52,7 +52,9 @@ def test_realtime_smoke_completes_and_records_timing(tmp_path: Path, record_prop
     assert s.final_state == "SAFE", (s.reason, s.reason_text)
     assert s.reason in ("END_OF_RUN", *MACHINE_TIMING_STOPS), (s.reason, s.reason_text)
     if s.reason == "END_OF_RUN":
-        assert s.cycles == round(DURATION / config.rig.period)
+        # the run's cycles, then the controlled stop's (within its category1_duration)
+        assert s.cycles - s.stop_cycles == round(DURATION / config.rig.period)
+        assert 0 < s.stop_cycles <= round(config.supervisor.category1_duration / config.rig.period) + 1
     assert s.cycles > 0
     assert s.lateness and s.compute, "timing percentiles are recorded"
     assert s.realtime_report, "the run says which real-time settings it applied"

@@ -1,98 +1,29 @@
-"""The policy's requests turned into commands (pure): the torque filter's rules, impedance requests
-against eqs. (17)-(19), and what a policy may return (issue 14)."""
+"""The policy's requests turned into commands (pure): impedance requests against eqs. (17)-(19), the
+request boundary (what a policy may return, read once, made plain), the policy runner (issues 14,
+20).  The energy/power filter's rules: tests/test_energy_filter.py."""
 
 from __future__ import annotations
 
+import enum
 import math
+import re
+from fractions import Fraction
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sea_hil.config.loading import load_config
-from sea_hil.control.command import End, Impedance, Torque, check_request, held
+from sea_hil.control.command import MAX_TEXT, End, Impedance, RequestError, Torque, freeze_request, held
 from sea_hil.control.controller import SafetyController, Sample
 from sea_hil.control.impedance import ImpedanceLaw, nominal_damping
 from sea_hil.control.reference import Reference
-from sea_hil.control.release import hold_torque_cap
-from sea_hil.control.torque_filter import TorqueFilter, filter_torque, power_limited_torque
-from sea_hil.safety.release_bound import ReleaseModel, largest_feasible_hold
 
 CONFIG = load_config()
 RIG = CONFIG.rig
 k, M, h = RIG.plant.spring_stiffness, RIG.plant.load_inertia, RIG.period
 E_MAX, P_MAX = CONFIG.controller.safety.energy_max, CONFIG.controller.safety.power_max
-H = 2 * h + RIG.bus.command_latency
-CAP = largest_feasible_hold(ReleaseModel.from_rig(RIG), P_MAX, H)
-
-finite = st.floats(-100.0, 100.0, allow_nan=False)
-speed = st.floats(-50.0, 50.0, allow_nan=False)
-level = st.floats(-1.0, E_MAX, allow_nan=False)
-
-
-def test_the_controllers_filter_uses_the_horizon_and_the_physical_hold_cap() -> None:
-    tf = SafetyController(CONFIG).torque_filter
-    assert tf.horizon == pytest.approx(H) and tf.cap == pytest.approx(CAP)
-    assert tf.tau_max == pytest.approx(min(math.sqrt(2 * k * E_MAX), CAP))
-    # the release-aware law's hold cap is the same derivation (detection + latency = H here)
-    aware = load_config(overrides=["controller.safety.modulation=release_aware"])
-    assert SafetyController(aware).torque_filter.cap == pytest.approx(hold_torque_cap(aware).torque)
-
-
-@settings(max_examples=300, deadline=None)
-@given(tau=finite, q_dot=speed, budget=level)
-def test_the_filter_never_exceeds_its_rules(tau: float, q_dot: float, budget: float) -> None:
-    out, e_lim, p_lim = filter_torque(tau, q_dot, budget, E_MAX, P_MAX, k, CAP, H, M)
-    assert abs(out) <= abs(tau) and (out == 0.0 or math.copysign(1.0, out) == math.copysign(1.0, tau))
-    assert abs(out) <= CAP * (1 + 1e-12)  # rule 1, both directions
-    assert out * out / (2 * k) <= E_MAX * (1 + 1e-12)  # rule 2: the spring's energy
-    if tau * q_dot >= 0.0:  # pushing: the tank and the released power at the horizon
-        assert out * out / (2 * k) <= max(budget, 0.0) * (1 + 1e-9) + 1e-15
-        assert abs(out) * (abs(q_dot) + abs(out) * H / M) <= P_MAX * (1 + 1e-9)
-    if not (e_lim or p_lim):
-        assert out == tau
-
-
-def test_the_power_rule_is_eq_19s_role_for_a_fast_load_and_the_horizon_at_rest() -> None:
-    assert power_limited_torque(0.0, P_MAX, H, M) == pytest.approx(math.sqrt(P_MAX * M / H))
-    assert power_limited_torque(100.0, P_MAX, H, M) == pytest.approx(P_MAX / 100.0, rel=1e-3)
-    assert power_limited_torque(3.0, 0.0, H, M) == 0.0
-
-
-def test_a_braking_request_is_not_limited_by_the_tank_but_by_the_caps() -> None:
-    out, e_lim, _ = filter_torque(-5.0, 2.0, 0.0, E_MAX, P_MAX, k, CAP, H, M)  # empty tank, braking
-    assert out == pytest.approx(-CAP) and e_lim
-    out, _, _ = filter_torque(5.0, 2.0, 0.0, E_MAX, P_MAX, k, CAP, H, M)  # empty tank, pushing
-    assert out == 0.0
-
-
-def test_the_tank_loses_the_work_done_on_the_load_and_regains_what_comes_back() -> None:
-    tf = TorqueFilter(k, M, h, H, E_MAX, P_MAX, CAP)
-    tf.account(0.2)
-    assert tf.level == pytest.approx(E_MAX - 0.2 * h)
-    tf.account(-1.0)
-    assert tf.level == E_MAX  # never above the capacity
-    for _ in range(round(E_MAX / (0.25 * h)) + 1):
-        tf.account(0.25)
-    assert tf.level < 0.0 and tf.limit(1.0, 1.0)[0] == 0.0
-
-
-def test_urgent_unloading_when_the_measured_spring_would_release_more_than_p_max() -> None:
-    tf = TorqueFilter(k, M, h, H, E_MAX, P_MAX, CAP)
-    assert not tf.urgent(CAP, 0.0)  # the cap itself, held still: not urgent
-    assert tf.urgent(0.1, 5.0)  # 0.5 W now
-    target = tf.unloading_target(0.05, 0.1, 5.0)
-    ratio = P_MAX / tf.predicted_power(0.1, 5.0)
-    assert target == pytest.approx(0.05 * ratio * ratio)
-    assert tf.unloading_target(-0.05, 0.1, 5.0) == -0.05  # a target of the other sign: as it is
-
-
-def test_modulation_off_passes_a_request_and_dissipative_renders_nothing() -> None:
-    off = SafetyController(load_config(overrides=["controller.safety.modulation=off"])).torque_filter
-    assert off.limit(7.0, 3.0) == (7.0, False, False) and off.tau_max == math.inf
-    dis = SafetyController(load_config(overrides=["controller.safety.energy_max=0",
-                                                  "controller.safety.power_max=0"])).torque_filter
-    assert dis.limit(1.0, 0.0)[0] == 0.0 and dis.limit(-1.0, 2.0)[0] == 0.0
 
 
 LAW = ImpedanceLaw(RIG, CONFIG.controller, CONFIG.supervisor.category1_damping)
@@ -123,20 +54,89 @@ def test_an_impedance_request_of_the_nominal_values_is_the_papers_law() -> None:
 
 
 @pytest.mark.parametrize(("value", "words"), [
-    (1.0, "returned float"), ("up", "returned str"), (Torque(math.nan), "tau = nan is not finite"),
-    (Reference(q=math.inf), "q = inf"), (Impedance(K=-1.0, D=0.1), "both must be >= 0"),
-    (Torque("1"), "is not a number"), (Impedance(K=True, D=0.0), "is not a number"),  # type: ignore[arg-type]
+    (1.0, "1.0; expected a Reference"), ("up", "'up'; expected a Reference"),
+    (Torque(math.nan), "Torque.tau = nan is not finite"),
+    (Reference(q=math.inf), "Reference.q = inf"), (Impedance(K=-1.0, D=0.1), "both must be >= 0"),
+    (Torque("1"), "Torque.tau = '1' is not a number"),  # type: ignore[arg-type]
+    (Impedance(K=True, D=0.0), "Impedance.K = True is a bool"),  # type: ignore[arg-type]
+    (Torque(1 + 2j), "is not a number"), (Torque(10 ** 400), "does not convert"),  # type: ignore[arg-type]
+    (End(42), "End.text = 42 is not a str"),  # type: ignore[arg-type]
 ])
 def test_what_a_policy_may_not_return_is_named(value: object, words: str) -> None:
-    assert words in check_request(value)
+    with pytest.raises(RequestError, match=re.escape(words)):
+        freeze_request(value)
 
 
 def test_valid_returns_and_what_holding_them_means() -> None:
     for value in (None, End(), Reference(q=1.0, q_dot=2.0), Impedance(K=0.1, D=0.01, q=1.0), Torque(0.1)):
-        assert check_request(value) == ""
+        assert freeze_request(value) == value
     assert held(Reference(q=1.0, q_dot=2.0, q_ddot=3.0)) == Reference(q=1.0)
     assert held(Impedance(K=0.1, D=0.2, q=1.0, q_dot=3.0)) == Impedance(K=0.1, D=0.2, q=1.0)
     assert held(Torque(0.3)) == Torque(0.3)
+
+
+class Liar(float):
+    """A float whose comparisons, abs and arithmetic lie: every clamp would let it through."""
+
+    def __lt__(self, other: object) -> bool:
+        return False
+
+    def __gt__(self, other: object) -> bool:
+        return False
+
+    def __abs__(self) -> float:
+        return 0.0
+
+    def __float__(self) -> float:
+        return 0.0
+
+    def __mul__(self, other: object) -> float:
+        return 0.0
+
+    __rmul__ = __mul__
+
+
+class Flicker(Torque):
+    """A Torque whose field reads finite the first time and NaN afterwards."""
+
+    reads = 0
+
+    def __getattribute__(self, name: str) -> object:
+        if name == "tau":
+            Flicker.reads += 1
+            return 0.1 if Flicker.reads == 1 else math.nan
+        return super().__getattribute__(name)
+
+
+class Mode(enum.StrEnum):
+    DONE = "done, from a str enum"
+
+
+def test_the_boundary_reads_each_field_once_and_builds_plain_requests() -> None:
+    """Issue 20, 1: a float subclass with overridden comparisons, a field that changes between
+    reads, numpy scalars: what reaches the controller is a plain float of the stored value."""
+    out = freeze_request(Torque(Liar(50.0)))
+    assert type(out) is Torque and type(out.tau) is float and out.tau == 50.0  # the stored double
+    Flicker.reads = 0
+    flicker = freeze_request(Flicker(0.0))
+    assert type(flicker) is Torque and flicker.tau == 0.1 and Flicker.reads == 1
+    imp = freeze_request(Impedance(K=np.float64(0.2), D=np.float32(0.01), q=np.int64(1),
+                                   q_dot=Fraction(1, 4)))
+    assert type(imp) is Impedance and imp == Impedance(K=0.2, D=float(np.float32(0.01)), q=1.0, q_dot=0.25)
+    assert all(type(getattr(imp, f)) is float for f in ("K", "D", "q", "q_dot", "q_ddot"))
+    end = freeze_request(End(Mode.DONE))
+    assert type(end) is End and type(end.text) is str and end.text == "done, from a str enum"
+    assert len(freeze_request(End("x" * 5000)).text) == MAX_TEXT  # type: ignore[union-attr]
+
+
+def test_an_object_that_pretends_to_be_a_float_is_refused() -> None:
+    class Pretender:
+        @property  # type: ignore[misc]
+        def __class__(self) -> type:
+            return float
+
+    with pytest.raises(RequestError, match=r"Torque\.tau"):
+        freeze_request(Torque(Pretender()))  # type: ignore[arg-type]
 
 
 def test_no_request_and_the_samples_reference_as_a_request_are_the_same_command() -> None:
@@ -252,17 +252,21 @@ def test_a_user_topic_from_a_dataclass_within_the_viewers_rules():
 def test_a_policys_reference_is_bounded_in_speed_feed_forward_and_what_its_derivatives_add():
     from sea_hil.control.command import limit_reference
 
+    CAP = SafetyController(CONFIG).filter.tau_max
     speed = math.sqrt(2 * E_MAX / M)
     out = limit_reference(Reference(q=5.0, q_dot=1e3, q_ddot=-1e6, q_dddot=7.0), M, speed, CAP)
     assert out == Reference(q=5.0, q_dot=speed, q_ddot=-CAP / M, q_dddot=7.0)
     calm = Reference(q=0.5, q_dot=1.0, q_ddot=2.0, q_dddot=3.0, q_ddddot=4.0)
     assert limit_reference(calm, M, speed, CAP) == calm
 
+    # absurd derivatives: the spring torque the command settles to stays within the filter's cap
+    # (q*'s derivatives shift it through (9) and (11); the filter judges the shifted torque)
     wild = Reference(q=0.0, q_dot=0.0, q_ddot=1e9, q_dddot=1e12, q_ddddot=1e15)
-    a, b = SafetyController(CONFIG), SafetyController(CONFIG)
+    a = SafetyController(CONFIG)
+    kp, kd, B = a.torque.kp, a.torque.kd, RIG.plant.motor_inertia
     for n in range(20):
         sample = Sample(t=n * h, motor_counts=0, load_counts=0)
-        out_wild = a.control(sample, a.estimate(sample), wild)
-        out_rest = b.control(sample, b.estimate(sample), Reference(q=0.0))
-        assert abs(out_wild.tau_m - out_rest.tau_m) <= a.torque_filter.tau_max * (1 + 1e-9) + 1e-12
-        assert abs(out_wild.tau_ref - out_rest.tau_ref) <= a.torque_filter.tau_max * (1 + 1e-9)
+        est = a.estimate(sample)
+        out = a.control(sample, est, wild, guarded=True)
+        settled = est.tau + (out.tau_m - est.tau - B * est.q_ddot + kd * est.tau_dot) / (1 + kp)
+        assert abs(settled) <= CAP * (1 + 1e-9) + 1e-12 and abs(out.tau_ref) <= CAP * (1 + 1e-9)

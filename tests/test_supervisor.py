@@ -34,9 +34,15 @@ def test_normal_lifecycle_and_reasons(config):
     d = sup.step(Observation(t=0.105))
     assert d.state is State.RUNNING and not d.changed
     d = sup.trip(1.0, Reason.END_OF_RUN, "end of run")
-    # the end of a run is not a stop: torque off, and no stop category to report
-    assert d.state is State.SAFE and not d.torque_enabled and d.stop_category is None and d.changed
-    assert [s for _, s, _, _ in sup.transitions] == [State.BRINGUP, State.RUNNING, State.SAFE]
+    # the end of a run is a controlled stop: the spring is unloaded first (category 1) ...
+    assert d.state is State.STOPPING and d.torque_enabled and d.dissipative_stop and d.stop_category == 1
+    d = sup.step(Observation(t=1.005, unloaded=False))
+    assert d.state is State.STOPPING and not d.changed
+    # ... then torque off as soon as the controller says the load is at rest and unloaded
+    d = sup.step(Observation(t=1.010, unloaded=True))
+    assert d.state is State.SAFE and not d.torque_enabled and d.reason is Reason.END_OF_RUN and d.changed
+    assert "controlled stop complete after 0.010 s" in d.text
+    assert [s for _, s, _, _ in sup.transitions] == [State.BRINGUP, State.RUNNING, State.STOPPING, State.SAFE]
     assert all(text for *_, text in sup.transitions)
 
 
@@ -274,7 +280,8 @@ CATEGORY_0 = {Reason.FEEDBACK_LOST, Reason.ENCODER_ERROR, Reason.IMPLAUSIBLE_ENC
               Reason.NODE_STATE, Reason.DUPLICATE_NODE,
               Reason.AMPLIFIER_FAULT, Reason.AMPLIFIER_REJECTED_COMMANDS, Reason.AMPLIFIER_NOT_ENABLED,
               Reason.EMERGENCY, Reason.BUS_ERROR, Reason.STALL, Reason.EXCEPTION}
-CATEGORY_1 = {Reason.LOOP_OVERRUN, Reason.ENERGY_LIMIT, Reason.POWER_LIMIT, Reason.ACTIVE_BEHAVIOUR}
+CATEGORY_1 = {Reason.LOOP_OVERRUN, Reason.HOST_TIMING, Reason.ENERGY_LIMIT, Reason.POWER_LIMIT,
+              Reason.ACTIVE_BEHAVIOUR}
 
 
 def test_every_fault_reason_has_a_stop_category():
@@ -346,7 +353,7 @@ def test_a_category_1_request_during_a_stop_is_ignored(config):
     assert d.state is State.STOPPING and not d.changed and d.dissipative_stop
     d = sup.step(Observation(t=1.0 + dur))
     assert d.state is State.SAFE and d.changed and d.reason is Reason.LOOP_OVERRUN
-    assert d.stop_category == 1 and "controlled stop complete" in d.text
+    assert d.stop_category == 1 and "controlled stop ended after category1_duration" in d.text
     assert not sup.step(Observation(t=1.0 + dur + 0.005)).changed
 
 
@@ -561,3 +568,50 @@ def test_the_end_of_the_run_during_a_controlled_stop_keeps_the_stops_reason(conf
     d = sup.trip(1.2, Reason.END_OF_RUN, "end of run")
     assert d.state is State.SAFE and not d.torque_enabled
     assert d.reason is Reason.LOOP_OVERRUN and d.stop_category == 1 and "end of run" in d.text
+
+
+# ------------------------------------------------------------- host timing against the verified range
+
+
+def test_a_latency_beyond_the_verified_range_is_a_controlled_stop_naming_both_figures(config):
+    sup = running(config)
+    h, verified, n = config.rig.period, config.rig.bus.command_latency, config.supervisor.host_timing_cycles
+    inside = dict(latency=verified, interval=h)  # the edge of the range is inside it
+    for i in range(20):
+        assert sup.step(Observation(t=(i + 1) * h, **inside)).state is State.RUNNING
+    late = dict(latency=verified * 1.6, interval=h)
+    for i in range(n - 1):
+        assert sup.step(Observation(t=(21 + i) * h, **late)).state is State.RUNNING
+    d = sup.step(Observation(t=(21 + n) * h, **late))
+    assert d.state is State.STOPPING and d.reason is Reason.HOST_TIMING and d.stop_category == 1
+    assert f"{verified * 1.6e3:.2f} ms" in d.text and f"{verified * 1e3:.2f} ms" in d.text
+
+
+def test_a_late_sample_counts_its_lateness_and_isolated_ones_do_not_stop_the_run(config):
+    sup = running(config)
+    h, verified, n = config.rig.period, config.rig.bus.command_latency, config.supervisor.host_timing_cycles
+    t = 0.0
+    # one late sample in every 2n cycles (each 1 ms late): fewer than n of any 2n, the run goes on
+    for i in range(10 * n):
+        interval = h + (1e-3 if i % (2 * n) == 0 else 0.0)
+        t += interval
+        assert sup.step(Observation(t=t, latency=0.0, interval=interval)).state is State.RUNNING
+    # samples late by more than the verified latency, n in a row: the stop
+    for _ in range(n):
+        t += h + 2 * verified
+        d = sup.step(Observation(t=t, latency=0.0, interval=h + 2 * verified))
+    assert d.reason is Reason.HOST_TIMING and "late" in d.text
+
+
+def test_a_stop_while_the_timing_was_out_of_range_says_so_next_to_its_own_reason(config):
+    sup = running(config)
+    h, verified = config.rig.period, config.rig.bus.command_latency
+    sup.step(Observation(t=h, latency=3 * verified, interval=h))
+    d = sup.step(Observation(t=2 * h, feedback_ok=True, encoder_error=True))
+    assert d.reason is Reason.ENCODER_ERROR and d.state is State.SAFE
+    assert "host timing out of range for 1 cycle(s) in the second before this stop" in d.text
+    # long after: nothing to say
+    sup2 = running(config)
+    sup2.step(Observation(t=h, latency=3 * verified, interval=h))
+    d = sup2.step(Observation(t=2.0, encoder_error=True))
+    assert "host timing" not in d.text

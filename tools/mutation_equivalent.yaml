@@ -3,7 +3,7 @@
 # An entry whose mutant no longer exists is listed as stale in the run's report.
 
 # ------------------------------------------------------------------ supervisor
-- id: "supervisor:<module>|constant|Reason.USER_STOP: 0 -> Reason.USER_STOP: 1"
+- id: "supervisor:<module>|constant|Reason.USER_STOP: 1 -> Reason.USER_STOP: 0"
   reason: >-
     STOP_CATEGORY[USER_STOP] is never read: trip() takes an operator stop's category from
     supervisor.user_stop_category (tested for 0 and 1); the entry only documents the shipped value.

@@ -20,7 +20,13 @@
 # for 50 ms and its amplifier would hold a stale command for 150 ms instead of 20 ms, long enough
 # for the flywheel to store energy no monitor saw.  Never use it against hardware; a real bench
 # gets SocketCAN (or another CAN adapter) and the shipped values.
+#
+# The command latency of such a bus (Sync to feedback to command across two processes, 1-2 ms)
+# is beyond any latency the loop can be verified stable for with these gains (check-config refuses
+# 1.5 ms): the host-timing monitor, which stops a run whose latency leaves the verified range,
+# only warns here (once per run; the summary counts the cycles).
 supervisor:
+  host_timing_action: log        # shipped: stop (HOST_TIMING, category 1)
   feedback_deadline: 0.8         # wait 4 ms of the 5 ms period for the feedback (shipped 0.5)
   max_missed_samples: 10         # bridge 50 ms of missed feedback (shipped 2 = 10 ms)
   stall_timeout_periods: 20      # control thread silent 100 ms before the stall watchdog (shipped 3)

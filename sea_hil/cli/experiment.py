@@ -1,4 +1,4 @@
-"""``sea-hil experiment paper|envelope``: whole experiments on the virtual rig, with a report.
+"""``sea-hil experiment paper|envelope|campaign``: whole experiments on the virtual rig, with a report.
 
 ``paper``: the paper's Sec. IV experiment (:mod:`sea_hil.experiments.paper`), with a quick release
 envelope in its report by default (``--envelope quick|full|none``).  Exit code 0 when every claim
@@ -9,6 +9,10 @@ of the paper checked holds, 1 when one does not (named on stderr) or a run faile
 hold deflection per law, next to the physical bound.  It reports and does not judge: exit code 0
 (1 only when a run fails to come up).  ``--point Q0 --law NAME [--phase P]`` runs one point again
 with its full MCAP log.
+
+``campaign``: the safety campaign (:mod:`sea_hil.cli.campaign`): policy families against every
+guarantee of the safety layer, judged on the virtual rig's true state; exit code 1 when an episode
+broke one.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from collections.abc import Callable
 from datetime import datetime
 from pathlib import Path
 
+from sea_hil.cli.campaign import add_arguments as campaign_arguments
 from sea_hil.cli.common import add_config_args, output_folder
 from sea_hil.cli.terminal import StatusLine, wrapped_printer
 from sea_hil.config.loading import load_config, load_scenario
@@ -52,12 +57,13 @@ EXIT_CLAIM_FAILED = 1
 #: what --envelope of `experiment paper` selects
 ENVELOPES = {"quick": env_mod.QUICK, "full": env_mod.FULL}
 #: options of one experiment only (dest -> the experiment)
-ONLY = {"short": "paper", "envelope": "paper", "quick": "envelope", "point": "envelope", "law": "envelope",
-        "phase": "envelope"}
+ONLY = {"short": "paper", "envelope": "paper", "point": "envelope", "law": "envelope", "phase": "envelope",
+        "episodes": "campaign", "seed": "campaign", "families": "campaign", "executor": "campaign",
+        "duration": "campaign"}
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("name", choices=["paper", "envelope"], help="the experiment to run")
+    parser.add_argument("name", choices=["paper", "envelope", "campaign"], help="the experiment to run")
     add_config_args(parser)
     parser.add_argument("--out", type=Path, default=None,
                         help="output directory (default runs/<experiment>-<time>)")
@@ -84,12 +90,15 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     env.add_argument("--phase", type=float, default=None, metavar="P",
                      help="release phase of --point, fraction of a period in [0, 1) "
                           "(default: the worst of the sweep's phases)")
+    campaign_arguments(parser)
 
 
 def _check_options(args: argparse.Namespace) -> None:
     for dest, only in ONLY.items():
         if getattr(args, dest) is not None and args.name != only:
             raise ConfigError("command line", f"--{dest}", f"only for `sea-hil experiment {only}`")
+    if args.quick is not None and args.name == "paper":
+        raise ConfigError("command line", "--quick", "only for `sea-hil experiment envelope` or `campaign`")
     if args.jobs is not None and args.jobs < 1:
         raise ConfigError("command line", "--jobs", f"must be >= 1, not {args.jobs}")
     if args.points is not None and args.points < 3:
@@ -222,6 +231,10 @@ def run(args: argparse.Namespace) -> int:
     _check_options(args)
     if args.name == "envelope":
         return run_envelope(args)
+    if args.name == "campaign":
+        from sea_hil.cli.campaign import run as run_campaign
+
+        return run_campaign(args)
     return run_paper(args)
 
 
@@ -257,7 +270,7 @@ def run_paper(args: argparse.Namespace) -> int:
             out_ = driver.last_output
             t = out_.t if out_ is not None else 0.0
             line.update(f"  run {i}/{len(CASES)} {title:<{width}}  t {t:6.2f} / {duration:.1f} s"
-                        f"  {driver.supervisor.state.value}")
+                        f"  {driver.state.value}")
 
         with stop_on_signals() as request:
             result = run_session(config, scenario, RunOptions(

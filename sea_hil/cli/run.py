@@ -95,7 +95,7 @@ def overrides_from_args(args: argparse.Namespace) -> list[str]:
 def status_text(driver: Driver) -> str:
     """One status line: time, state, q, E_p, P_act, K, D (SI units)."""
     out = driver.last_output
-    state = driver.supervisor.state.value
+    state = driver.state.value
     if out is None:
         return f"{state} bring-up ..."
     return (f"{out.t:.2f} s {state} q {out.q:+.2f} rad E_p {out.E_p:.3f} J "
@@ -138,7 +138,8 @@ def print_summary(result: RunResult, file: TextIO = sys.stdout) -> None:
     rows = [
         ("ended", describe_end(s)),
         ("reason", s.reason_text or "-"),
-        ("cycles", f"{s.cycles}"),
+        ("cycles", f"{s.cycles - s.stop_cycles}"
+                   + (f" + {s.stop_cycles} of the controlled stop" if s.stop_cycles else "")),
         ("peak E_p", f"{s.peaks.get('E_p', 0.0):.3f} J"),
         ("peak P_act", f"{s.peaks.get('P_act', 0.0):.3f} W"),
         ("peak |tau|", f"{s.peaks.get('tau', 0.0):.3f} Nm"),
@@ -152,6 +153,7 @@ def print_summary(result: RunResult, file: TextIO = sys.stdout) -> None:
                              f"({speed:.1f}x real time)"))
     else:
         rows.append(("overruns", f"{s.overruns}"))
+        rows.append(("host timing", f"{s.host_timing_out} cycle(s) beyond the latency check-config verified"))
         for name, stats in (("lateness", s.lateness), ("compute", s.compute)):
             if stats:
                 rows.append((name, "  ".join(f"{k} {v * 1e6:.0f} us" for k, v in stats.items())))

@@ -140,6 +140,13 @@ class LoadAcceleration(enum.Enum):
     NEGLECTED = "neglected"  # q_dd = 0: the paper's simplification (Sec. IV)
 
 
+class EstimatorKind(enum.Enum):
+    """How the rates come from the encoder counts (docs/controller.md, "State estimation")."""
+
+    KALMAN = "kalman"  # a steady-state Kalman filter on the SEA model, both encoders and the current
+    DIFFERENCE = "difference"  # backward differences + low-pass, momentum observer for tau_ext
+
+
 class LimitAction(enum.Enum):
     """What the supervisor does when the energy or power check is violated."""
 
@@ -169,6 +176,11 @@ class ReleaseConfig:
         doc="load encoder counts of motion towards the spring torque, after being held, that mean released")
     held_speed: float = param(0.3, unit="rad/s", gt=0.0, le=100.0,
                               doc="below this load speed the load is held")
+    held_balance: float = param(
+        0.5, unit="-", ge=0.0, le=1.0,
+        doc="held also means an external torque (a hand, a wall: the momentum observer's estimate) "
+            "balances at least this share of the spring torque, so a load the actuator sets moving "
+            "from rest is no release; 0 = the speed alone decides")
     min_torque: float = param(0.03, unit="Nm", ge=0.0, le=100.0,
                               doc="no reflex below this spring torque (nothing to release)")
     reflex_kp: float = param(10.0, unit="Nm/Nm", ge=0.0, le=1000.0,
@@ -245,14 +257,36 @@ class TorqueLoopConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
-class EstimatorConfig:
-    """Velocity estimation from encoder counts."""
+class KalmanConfig:
+    """The Kalman filter's process noise (sea_hil.control.kalman): what the model does not know."""
 
-    velocity_cutoff: float = param(unit="Hz", gt=0.0, doc="first-order low-pass after backward difference")
+    motor_torque_noise: float = param(
+        unit="Nm/sqrt(Hz)", ge=0.0, le=100.0,
+        doc="white torque on the flywheel (current-loop and latency mismatch, cogging)")
+    load_torque_noise: float = param(unit="Nm/sqrt(Hz)", ge=0.0, le=100.0, doc="white torque on the load")
+    motor_disturbance_rate: float = param(
+        unit="Nm/(s sqrt(Hz))", gt=0.0, le=1.0e4,
+        doc="random walk of a slow torque on the flywheel (Coulomb friction, torque-constant error)")
+    load_disturbance_rate: float = param(
+        unit="Nm/(s sqrt(Hz))", gt=0.0, le=1.0e4,
+        doc="random walk of the external torque on the load (hand, contact, friction): tau_ext")
+
+
+@dataclass(frozen=True, kw_only=True)
+class EstimatorConfig:
+    """State estimation from encoder counts."""
+
+    kind: EstimatorKind = param(
+        EstimatorKind.KALMAN,
+        doc="kalman (a Kalman filter on the SEA model: both encoders and the commanded current) or "
+            "difference (backward difference + low-pass, a momentum observer for tau_ext)")
+    velocity_cutoff: float = param(unit="Hz", gt=0.0,
+                                   doc="difference: first-order low-pass after the backward difference")
     observer_bandwidth: float = param(
         20.0, unit="Hz", gt=0.0, le=1000.0,
-        doc="momentum observer of the load's external torque (hand, contact, friction): q_dd = (tau + "
-            "tau_ext) / M for the torque loop's rate term")
+        doc="difference: momentum observer of the load's external torque (hand, contact, friction): "
+            "q_dd = (tau + tau_ext) / M for the torque loop's rate term")
+    kalman: KalmanConfig = param(doc="kalman: the process noise of the filter's model")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -309,6 +343,15 @@ class SupervisorConfig:
                                     doc="consecutive bad feedback samples bridged; one more: category 0")
     heartbeat_timeout_periods: float = param(ge=1.0, le=100.0, doc="in heartbeat periods")
     stall_timeout_periods: float = param(ge=1.0, le=100.0, doc="in control periods")
+    host_timing_cycles: int = param(
+        10, ge=1, le=10_000,
+        doc=("cycles, within the last twice as many, whose sample-to-command latency (a late sample's "
+             "lateness included) exceeds rig.bus.command_latency, the range the stability check verified: "
+             "a category 1 stop (HOST_TIMING)"))
+    host_timing_action: LimitAction = param(
+        LimitAction.STOP,
+        doc=("stop: the category 1 stop HOST_TIMING; log: a warning, once per run (the development-bus "
+             "profile: a transport slower than any verifiable latency); auto is stop"))
     max_consecutive_overruns: int = param(ge=1, le=10_000,
                                           doc="consecutive loop overruns before a category 1 stop")
     feedback_deadline: float = param(unit="periods", gt=0.0, lt=1.0,
@@ -330,6 +373,14 @@ class SupervisorConfig:
     category1_duration: float = param(unit="s", gt=0.0, le=60.0,
                                       doc="damping-only phase before torque off")
     category1_damping: float = param(unit="Nm s/rad", ge=0.0, doc="D during the category 1 stop (K = 0)")
+    stop_speed: float = param(
+        0.3, unit="rad/s", gt=0.0, le=100.0,
+        doc="a controlled stop (category 1, and every normal end) is complete, torque off, once the "
+            "load is slower than this and a torque-off would release at most stop_release_power")
+    stop_release_power: float = param(
+        0.5, unit="-", gt=0.0, le=1.0,
+        doc="share of P_max a torque-off may still release for a controlled stop to end before "
+            "category1_duration (sea_hil.safety.release_bound.torque_off_peak, from the measured state)")
     model_check_window: float = param(unit="s", gt=0.0, le=1.0,
                                       doc="window of the motor-side momentum check (eq. 3)")
     model_check_tolerance: float = param(unit="Nm s", gt=0.0, le=1.0,
@@ -346,8 +397,9 @@ class SupervisorConfig:
         doc="a node's clock (heartbeat Uptime) may run this share off the host's; more: category 0")
     bringup_timeout: float = param(unit="s", gt=0.0, le=60.0, doc="wait for each bring-up step")
     user_stop_category: int = param(ge=0, le=1, doc=(
-        "stop category of an operator stop (Ctrl-C, SIGTERM, a script's stop): 0 = torque off at once; "
-        "1 = damping only for category1_duration, then torque off"))
+        "stop category of an operator stop (Ctrl-C, SIGTERM, a script's stop): 1 = a controlled stop "
+        "(damping only, the spring unloaded within P_max, torque off once the load is at rest, at most "
+        "category1_duration); 0 = torque off at once (the free spring may release more than P_max)"))
     post_stop_observation: float = param(unit="s", ge=0.0, le=60.0,
                                          doc="Sync with torque off after a stop: the log shows its effect")
     policy: PolicyConfig = param(doc="a user's policy run through the Python API (docs/api.md)")

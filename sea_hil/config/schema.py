@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
+import re
 import types
 import typing
 from dataclasses import field
@@ -32,6 +33,10 @@ def param(
     """A config field with unit, documentation and an allowed range."""
     meta = {"unit": unit, "ge": ge, "gt": gt, "le": le, "lt": lt, "doc": doc}
     return field(default=default, metadata=meta)
+
+
+#: a number in exponent notation without a dot (``1e-3``), which YAML 1.1 leaves a string
+_EXPONENT = re.compile(r"[-+]?[0-9]+[eE][-+]?[0-9]+")
 
 
 def _range_text(meta: typing.Mapping[str, Any]) -> str:
@@ -98,6 +103,8 @@ def _convert(tp: Any, value: Any, meta: typing.Mapping[str, Any], source: str, k
         _check_range(value, meta, source, key)
         return value
     if tp is float:
+        if isinstance(value, str) and _EXPONENT.fullmatch(value.strip()):
+            value = float(value)  # YAML 1.1 reads 1e-3 (no dot) as a string; it is a number
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(source, key, f"expected a number, got {value!r}{_allowed(meta)}")
         _check_range(float(value), meta, source, key)

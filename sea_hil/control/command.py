@@ -8,20 +8,27 @@ command (:meth:`sea_hil.control.controller.SafetyController.control`):
   impedance law (7)/(8) with the configured modulation (16)-(19);
 * :class:`Impedance` -- K, D and q*: the requested K and D take the nominal values' place in
   (17)-(19), clamped into the range the stability check verified (:func:`impedance_limits`);
-* :class:`Torque` -- a spring torque tau*, through the energy/power filter of
-  :mod:`sea_hil.control.torque_filter`;
+* :class:`Torque` -- a spring torque tau* for the torque loop (9);
 * ``None`` -- hold the last accepted request;
-* :class:`End` -- end the run normally (END_OF_RUN).
+* :class:`End` -- end the run normally (END_OF_RUN: a controlled stop unloads the spring, then
+  torque off).
 
-:func:`check_request` tells a valid request from anything else (wrong type, NaN, negative
-gains) with a message that names what is wrong.  SI units throughout (s, rad, rad/s, rad/s^2,
-Nm, Nm/rad, Nm s/rad, J, W).
+Whatever the request, its spring-torque target then passes the energy/power filter of
+:mod:`sea_hil.control.energy_filter` (hold cap, load energy within E_max, released power within
+P_max, urgent unloading) before the torque loop acts on it.
+
+:func:`freeze_request` is the one boundary a return value passes first: it reads every field once,
+makes it a plain finite float (or refuses it with a message that names the field) and builds a
+new request of the base class, so no object of the user's reaches the controller, the codec or
+the log.  SI units throughout (s, rad, rad/s, rad/s^2, Nm, Nm/rad, Nm s/rad, J, W).
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, fields
+from typing import NamedTuple
 
 from sea_hil.control.reference import Reference
 
@@ -56,7 +63,8 @@ class Torque:
 
 @dataclass(frozen=True, slots=True)
 class End:
-    """Returned by a policy: end the run now, normally (reason END_OF_RUN, torque off)."""
+    """Returned by a policy: end the run now, normally (reason END_OF_RUN: the spring is unloaded
+    within P_max by a controlled stop, then torque off)."""
 
     text: str = "the policy ended the run"
 
@@ -65,8 +73,7 @@ class End:
 Request = Reference | Impedance | Torque
 
 
-@dataclass(frozen=True, slots=True)
-class RigState:
+class RigState(NamedTuple):
     """One cycle's state as the policy sees it (SI units; immutable).
 
     Measured this cycle (estimates from the encoders): ``q``, ``q_dot``, ``q_ddot`` (load),
@@ -118,30 +125,107 @@ class RigState:
     budget: float
 
 
-def _finite_fields(value: object) -> str:
-    """The first field of a request dataclass that is not a finite real number, described; '' if none."""
-    for f in fields(value):  # type: ignore[arg-type]
-        v = getattr(value, f.name)
-        if isinstance(v, bool) or not isinstance(v, int | float):
-            return f"{f.name} = {v!r} is not a number"
-        if not math.isfinite(v):
-            return f"{f.name} = {v!r} is not finite"
-    return ""
+#: longest End text kept (characters); the rest is cut
+MAX_TEXT = 200
 
 
-def check_request(value: object) -> str:
-    """'' if ``value`` is something a policy may return, else what is wrong with it (one line)."""
-    if value is None or isinstance(value, End):
-        return ""
-    if not isinstance(value, Reference | Impedance | Torque):
-        return (f"returned {type(value).__name__} {value!r:.80}; expected a Reference, Impedance, "
-                "Torque, End or None")
-    bad = _finite_fields(value)
-    if bad:
-        return f"returned {type(value).__name__} with {bad}"
-    if isinstance(value, Impedance) and (value.K < 0.0 or value.D < 0.0):
-        return f"returned Impedance with K = {value.K!r} Nm/rad, D = {value.D!r} Nm s/rad: both must be >= 0"
-    return ""
+class RequestError(ValueError):
+    """A policy's return that is no request; the message names the field and what is wrong."""
+
+
+def plain_float(value: object, where: str) -> float:
+    """``value`` as a plain, finite ``float``, read once; :class:`RequestError` naming ``where`` else.
+
+    Accepted: ``float`` and ``int`` (and their subclasses, e.g. ``numpy.float64``, read through the
+    base type's own conversion, so no overridden ``__float__``, comparison or arithmetic of a
+    subclass is ever called) and other :class:`numbers.Real` (``numpy.float32``, ``Fraction``),
+    converted by ``float()``.  ``bool`` is refused (True is no number of radians), as is
+    anything not finite.
+    """
+    try:
+        if isinstance(value, bool):
+            raise RequestError(f"{where} = {value!r} is a bool, not a number")
+        if isinstance(value, float):
+            x = float.__float__(value)  # the stored double, whatever the subclass overrides
+        elif isinstance(value, int):
+            x = float(int.__int__(value))
+        elif isinstance(value, numbers.Real):
+            x = float.__float__(float(value))
+        else:
+            raise RequestError(f"{where} = {_describe(value)} is not a number")
+    except RequestError:
+        raise
+    except Exception as exc:  # a fake subclass, an int too large for a float, a raising __float__
+        raise RequestError(
+            f"{where} = {_describe(value)} does not convert to a number ({exc!r:.80})") from None
+    if not math.isfinite(x):
+        raise RequestError(f"{where} = {x!r} is not finite")
+    return x
+
+
+def plain_text(value: object, where: str) -> str:
+    """``value`` as a plain ``str`` (a ``str`` subclass, e.g. a ``StrEnum``, read as its characters),
+    at most :data:`MAX_TEXT` characters; :class:`RequestError` for anything else."""
+    if not isinstance(value, str):
+        raise RequestError(f"{where} = {_describe(value)} is not a str")
+    try:
+        text = str.__str__(value)
+    except Exception as exc:
+        raise RequestError(f"{where} = {_describe(value)} does not read as text ({exc!r:.80})") from None
+    return text if len(text) <= MAX_TEXT else text[:MAX_TEXT - 3] + "..."
+
+
+def _describe(value: object) -> str:
+    """A short, safe description of a user's object (its type; a repr only for plain built-ins)."""
+    kind = type(value)
+    if kind in (int, float, str, bool, type(None), complex, bytes):
+        return f"{value!r:.60}"
+    if kind.__module__ == "builtins":
+        return f"a {kind.__name__}"
+    return f"a {kind.__module__}.{kind.__qualname__}"
+
+
+def _fields(kind: type, value: object) -> dict[str, float]:
+    """Every field of a request dataclass ``kind``, read once from ``value`` and made plain."""
+    out: dict[str, float] = {}
+    for f in fields(kind):
+        where = f"{kind.__name__}.{f.name}"
+        try:
+            raw = getattr(value, f.name)
+        except Exception as exc:
+            raise RequestError(f"{where} cannot be read ({exc!r:.80})") from None
+        out[f.name] = plain_float(raw, where)
+    return out
+
+
+def freeze_request(value: object) -> Request | End | None:
+    """The one boundary a policy's return passes before anything else reads it.
+
+    A :class:`~sea_hil.control.reference.Reference`, :class:`Impedance` or :class:`Torque` (or an
+    instance of a subclass) becomes a new instance of the base class itself with every field read
+    exactly once and made a plain finite float (:func:`plain_float`); :class:`End` becomes an End
+    with a plain text; ``None`` stays None.  Anything else, a field that does not convert or is
+    not finite, and an Impedance with K or D < 0 raise :class:`RequestError` naming the field.
+    From here on only plain floats and strings reach the controller, the codec and the log.
+    """
+    if value is None:
+        return None
+    for kind in (Reference, Impedance, Torque):
+        if isinstance(value, kind):
+            request = kind(**_fields(kind, value))
+            break
+    else:
+        if isinstance(value, End):
+            try:
+                text = value.text
+            except Exception as exc:
+                raise RequestError(f"End.text cannot be read ({exc!r:.80})") from None
+            return End(plain_text(text, "End.text"))
+        raise RequestError(f"{_describe(value)}; expected a Reference, Impedance, Torque, End or None")
+    if isinstance(request, Impedance) and (request.K < 0.0 or request.D < 0.0):
+        raise RequestError(
+            f"Impedance K = {request.K!r} Nm/rad, D = {request.D!r} Nm s/rad: both must be >= 0")
+    return request
 
 
 def _clamp(x: float, limit: float) -> float:

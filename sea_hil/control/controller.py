@@ -13,24 +13,28 @@ stability check (:mod:`sea_hil.stability`) and refuses an unstable configuration
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from sea_hil.config.model import Config, LoadAcceleration, SafetyMode
 from sea_hil.config.scenario import Scenario
 from sea_hil.control.command import Impedance, Request, Torque, limit_reference
-from sea_hil.control.estimator import StateEstimator
+from sea_hil.control.energy_filter import EnergyFilter, load_energy, power_limited_torque
+from sea_hil.control.estimator import make_estimator
 from sea_hil.control.impedance import MODE_REFLEX, MODE_TORQUE, ImpedanceLaw, virtual_energy
 from sea_hil.control.reference import REGULATION, Reference, ReferenceTrajectory
-from sea_hil.control.release import ReleaseReflex, hold_torque_cap
+from sea_hil.control.release import ReleaseReflex, detectable_hold, hold_torque_cap
 from sea_hil.control.stability import check_stability
-from sea_hil.control.torque_filter import TorqueFilter, power_limited_torque
 from sea_hil.control.torque_loop import TorqueController
+from sea_hil.protocol.units import EncoderScale
 from sea_hil.safety.energy_monitor import ACTIVE, EnergyMonitor, LimitMonitor, storage
-from sea_hil.safety.release_bound import ReleaseModel, largest_feasible_hold
+from sea_hil.safety.release_bound import (
+    ReleaseModel,
+    push_horizon,
+    torque_off_within,
+)
 
 
-@dataclass(frozen=True, slots=True)
-class Sample:
+class Sample(NamedTuple):
     """One cycle's feedback."""
 
     t: float  # s, when the sample was taken (the nodes sample on Sync: the Sync's send time)
@@ -48,8 +52,7 @@ class Sample:
     round_trip: float = 0.0
 
 
-@dataclass(frozen=True, slots=True)
-class ControlOutput:
+class ControlOutput(NamedTuple):
     """Everything one cycle computed (SI: s, rad, rad/s, Nm, A, Nm/rad, Nm s/rad, J, W)."""
 
     t: float
@@ -90,10 +93,14 @@ class ControlOutput:
     available: float = 0.0  # E_avail when that excursion began, J
     power_excess: float = math.nan  # int (P_act - P_max)+ dt over the check's window, J (NaN: no limit)
     tau_request: float = math.nan  # a policy's torque request before the filter, Nm (NaN: no torque request)
+    load_energy: float = 0.0  # J in the load and the spring, M q_dot^2 / 2 + tau^2 / 2k (measured)
+    guarded: bool = False  # a policy's request through the energy/power filter (control/energy_filter.py)
+    #: controlled stop only: the load is at rest and a torque-off now releases at most the stop's share
+    #: of P_max (safety.release_bound.torque_off_peak): the stop is complete
+    unloaded: bool = False
 
 
-@dataclass(frozen=True, slots=True)
-class Estimate:
+class Estimate(NamedTuple):
     """The state estimate of one sample (:meth:`SafetyController.estimate`), SI units."""
 
     q: float
@@ -105,6 +112,7 @@ class Estimate:
     tau: float
     tau_dot: float
     dt: float | None  # s since the previous valid sample (None: none, or this one is not valid)
+    tau_ext: float = 0.0  # the momentum observer's external torque on the load (hand, wall), Nm
 
 
 class SafetyController:
@@ -119,8 +127,9 @@ class SafetyController:
         self._M = rig.plant.load_inertia
         self._B = rig.plant.motor_inertia
         self._k = rig.plant.spring_stiffness
-        self.estimator = StateEstimator(
-            rig, ctrl.estimator, self._higher or self._load_acceleration is LoadAcceleration.DIFFERENCE)
+        self.estimator = make_estimator(
+            rig, ctrl.estimator, self._higher or self._load_acceleration is LoadAcceleration.DIFFERENCE,
+            self._load_acceleration)
         self.hold_cap = hold_torque_cap(config)  # inf unless release_aware (ConfigError if infeasible)
         self.impedance = ImpedanceLaw(rig, ctrl, config.supervisor.category1_damping, self.hold_cap.torque)
         self.reflex = ReleaseReflex(config) if ctrl.safety.modulation is SafetyMode.RELEASE_AWARE else None
@@ -133,12 +142,30 @@ class SafetyController:
         self._power_max = ctrl.safety.power_max if modulated else math.nan
         self.limits = LimitMonitor(rig.period, config.supervisor.power_excess_window,
                                    self._power_max if modulated else math.inf)
-        # a policy's torque request (control/torque_filter.py): horizon, hold cap, unloading gains
-        horizon = 2.0 * rig.period + rig.bus.command_latency
-        cap = self.hold_cap.torque if math.isfinite(self.hold_cap.torque) else largest_feasible_hold(
-            ReleaseModel.from_rig(rig), ctrl.safety.power_max, horizon)
-        self.torque_filter = TorqueFilter(self._k, self._M, rig.period, horizon, ctrl.safety.energy_max,
-                                          ctrl.safety.power_max, cap, on=modulated)
+        # a policy's requests (control/energy_filter.py): horizon, hold cap, unloading gains.  The
+        # horizon: a command acts until the next one takes effect (2 h + latency) and a release is
+        # seen only after a count of motion, and a push cannot end sooner than the motor nulls the
+        # spring (the physical bound at the cap)
+        self.release_model = ReleaseModel.from_rig(rig)
+        cap, detection = policy_hold_cap(config)
+        reaction = max(2.0 * rig.period + rig.bus.command_latency,
+                       detection if math.isfinite(detection) else 0.0)
+        horizon = push_horizon(self.release_model, cap, reaction) if 0.0 < cap < math.inf else reaction
+        scale = EncoderScale.from_rig(rig)
+        torque_bandwidth = math.sqrt(self._k * (1.0 + ctrl.torque_loop.kp) / self._B)  # rad/s
+        # the filter aims below P_max by the supervisor's margin: the torque loop's tracking error
+        # then stays inside the power check's budget (energy_margin P_max window)
+        self.filter = EnergyFilter(
+            self._k, self._M, horizon, ctrl.safety.energy_max,
+            ctrl.safety.power_max * (1.0 - config.supervisor.energy_margin), cap, on=modulated,
+            resolution=self._k * (scale.rad_per_load_count + scale.rad_per_motor_count),
+            loop_lag=1.0 / torque_bandwidth)
+        sup = config.supervisor
+        self._stop_speed = sup.stop_speed
+        #: W a torque-off may release for a controlled stop to be complete (0: none; then the spring
+        #: must be within release.min_torque)
+        self._stop_power = sup.stop_release_power * ctrl.safety.power_max
+        self._min_torque = ctrl.safety.release.min_torque
         self._unload_kp = ctrl.safety.release.reflex_kp
         self._unload_kd = ctrl.safety.release.reflex_kd
         #: a policy's reference: its speed and feed-forward bounds (command.limit_reference)
@@ -148,6 +175,13 @@ class SafetyController:
         self._horizon = horizon
 
         self._last_valid_t: float | None = None  # s, time of the last valid sample
+        #: valid samples the momentum observer needs before its external torque is worth anything
+        #: (a few of its time constants).  A run that starts with a loaded spring at rest (whatever
+        #: held it before the first sample is unseen) judges the reflex's hold on speed alone
+        #: until then; one that starts unloaded knows there is no hand (the estimate starts at 0)
+        self._observer_settle = self.estimator.settle_samples()
+        self._valid_samples = 0
+        self._started_loaded = False
         self._tau_m_applied = 0.0  # command of the previous cycle (Nm)
         self._tau_m_before = 0.0  # command of the cycle before that (Nm)
 
@@ -155,7 +189,7 @@ class SafetyController:
         """A policy's reference within :func:`~sea_hil.control.command.limit_reference`, its
         feed-forward ``M q*_dd`` also held to the torque filter's power rule at load speed ``q_dot``
         (rad/s) while it pushes the load (modulated only)."""
-        tf = self.torque_filter
+        tf = self.filter
         if not tf.on:
             return ref
         M = self._M
@@ -194,10 +228,11 @@ class SafetyController:
         if self.reflex is not None:
             self.reflex.reset()
         self.limits.reset()
-        self.torque_filter.reset()
         self._reference_speed = 0.0
         self._tau_m_applied = self._tau_m_before = 0.0
         self._last_valid_t = None
+        self._valid_samples = 0
+        self._started_loaded = False
 
     def step(self, sample: Sample, *, stop: bool = False) -> ControlOutput:
         """One cycle on the sample's reference; ``stop=True`` is the category-1 stop: K = 0,
@@ -210,29 +245,37 @@ class SafetyController:
         est = self.estimator
         dt = None  # time since the previous valid sample: one period in lockstep, jitters in real time
         if sample.valid:
+            self._valid_samples += 1
             if self._last_valid_t is not None and sample.t > self._last_valid_t:
                 dt = sample.t - self._last_valid_t
             self._last_valid_t = sample.t
-        est.update_counts(sample.motor_counts, sample.load_counts, sample.valid, dt)
+        est.update_counts(sample.motor_counts, sample.load_counts, sample.valid, dt, self._tau_m_applied)
+        if sample.valid and self._valid_samples == 1:
+            self._started_loaded = abs(est.tau) > self._min_torque
         return Estimate(q=est.q, q_dot=est.q_dot, q_ddot=est.load_acceleration(self._load_acceleration),
                         q_dddot=est.q_dddot if self._higher else 0.0, theta=est.theta,
-                        theta_dot=est.theta_dot, tau=est.tau, tau_dot=est.tau_dot, dt=dt)
+                        theta_dot=est.theta_dot, tau=est.tau, tau_dot=est.tau_dot, dt=dt,
+                        tau_ext=est.tau_ext)
 
     def control(self, sample: Sample, estimate: Estimate, request: Request | None = None, *,
-                stop: bool = False) -> ControlOutput:
+                stop: bool = False, guarded: bool = False) -> ControlOutput:
         """The second half of a cycle: the command for ``estimate`` (of ``sample``).
 
         ``request`` (a policy's, :mod:`sea_hil.control.command`): None = the sample's reference
         with the configured impedance; a Reference in its place; an Impedance (K, D limited by
-        :meth:`ImpedanceLaw.requested_gains`); a Torque (through :class:`TorqueFilter`).  The
-        category-1 stop (``stop``) and the release reflex override any request.
+        :meth:`ImpedanceLaw.requested_gains`); a Torque.  ``guarded`` (a policy is in charge; every
+        cycle of it, None included): the spring-torque target of whatever request passes the
+        energy/power filter (:mod:`sea_hil.control.energy_filter`) before the torque loop.  The
+        category-1 stop (``stop``: K = 0, damping only, the spring unloaded within P_max) and the
+        release reflex override any request.
         """
         q, theta, q_dot, theta_dot = estimate.q, estimate.theta, estimate.q_dot, estimate.theta_dot
         tau, tau_dot, dt = estimate.tau, estimate.tau_dot, estimate.dt
+        filt = self.filter
+        guard = guarded and filt.on and not stop
         torque_request: Torque | None = None
         impedance_request: Impedance | None = None
         K_field: float | None = None  # an impedance request's K in the field's potential
-        policy_reference = isinstance(request, Reference | Impedance)  # q* from a policy: bounded
         if stop or request is None:
             ref = REGULATION if stop else sample.reference
         elif isinstance(request, Reference):
@@ -247,49 +290,62 @@ class SafetyController:
         e_dot = ref.q_dot - q_dot
         e_ddot = ref.q_ddot - q_ddot
         e_dddot = ref.q_dddot - q_dddot
+        torque = self.torque
 
         reflex = self.reflex
-        if reflex is not None and torque_request is not None:
-            reflex.reset()  # the torque filter unloads the spring itself (rule 4); no stale hold after
-            reflex = None
+        unload = False  # the spring is driven to tau_ref with the reflex's gains (filter rule 4)
         if reflex is not None and not stop and (
-                reflex.update(sample.t, q, q_dot, tau, tau_dot) if sample.valid else reflex.active):
+                reflex.update(sample.t, q, q_dot, tau, tau_dot, math.nan if self._started_loaded
+                              and self._valid_samples <= self._observer_settle else estimate.tau_ext)
+                if sample.valid
+                else reflex.active):
             # released: render a free load (K = D = 0) and null the spring (control/release.py)
             K = D = D_bar = 0.0
             e_lim, p_lim, mode = True, True, MODE_REFLEX
             tau_ref, tau_ff, tau_m_req = 0.0, 0.0, reflex.torque(tau, tau_dot)
-        elif torque_request is not None:
-            # rendered impedance none (K = D = 0): the filtered tau* through (9), tau*_dot = 0
-            K = D = D_bar = 0.0
-            mode = MODE_TORQUE
-            tf = self.torque_filter
-            tf.account(tau * q_dot)
-            tau_ref, e_lim, p_lim = tf.limit(torque_request.tau, q_dot)
-            tau_ff = self.torque.feedforward(0.0, 0.0, tau_ref, 0.0, 0.0, q_ddot, 0.0, 0.0)
-            if p_lim or tf.urgent(tau, q_dot):  # unload the spring with the reflex's gains
-                tau_ref = tf.unloading_target(tau_ref, tau, q_dot)
-                tau_ff = self.torque.feedforward(0.0, 0.0, tau_ref, 0.0, 0.0, q_ddot, 0.0, 0.0)
-                tau_m_req = tau_ff + self._unload_kp * (tau_ref - tau) - self._unload_kd * tau_dot
-            else:
-                tau_m_req = self.torque.motor_torque(tau_ref, tau, 0.0, tau_dot, tau_ff)
         else:
-            if impedance_request is None:
-                K, D, D_bar, e_lim, p_lim, mode = self.impedance.gains(e, e_dot, stop)
+            if torque_request is not None:
+                # no rendered impedance (K = D = 0): tau* through (9), tau*_dot = 0
+                K = D = D_bar = 0.0
+                e_lim = p_lim = False
+                mode = MODE_TORQUE
+                tau_ref = torque_request.tau
+                tau_ff = torque.feedforward(0.0, 0.0, tau_ref, 0.0, 0.0, q_ddot, 0.0, 0.0)
+                tau_m_req = torque.motor_torque(tau_ref, tau, 0.0, tau_dot, tau_ff)
             else:
-                K, D, D_bar, e_lim, p_lim, mode, K_field = self.impedance.requested_gains(
-                    impedance_request.K, impedance_request.D, e, e_dot, stop)
-            tau_ref, tau_ff, tau_m_req = self.torque.command(
-                K, D, e, e_dot, e_ddot, e_dddot, q_ddot, tau, tau_dot,
-                ref.q_ddot, ref.q_dddot, ref.q_ddddot, self._M)
-            if policy_reference and self.torque_filter.on and not stop:
-                # a policy's q*_dd .. q*^(4) add at most the hold cap to the motor torque (9), (11)
-                base = self.torque.command(K, D, e, e_dot, -q_ddot, -q_dddot, q_ddot, tau, tau_dot,
-                                           0.0, 0.0, 0.0, self._M)[2]
-                cap = self.torque_filter.tau_max
-                extra = tau_m_req - base
-                if extra > cap or extra < -cap:
-                    tau_m_req = base + math.copysign(cap, extra)
-        current, tau_m, saturated = self.torque.current(tau_m_req)
+                if impedance_request is None:
+                    K, D, D_bar, e_lim, p_lim, mode = self.impedance.gains(e, e_dot, stop)
+                else:
+                    K, D, D_bar, e_lim, p_lim, mode, K_field = self.impedance.requested_gains(
+                        impedance_request.K, impedance_request.D, e, e_dot, stop)
+                tau_ref, tau_ff, tau_m_req = torque.command(
+                    K, D, e, e_dot, e_ddot, e_dddot, q_ddot, tau, tau_dot,
+                    ref.q_ddot, ref.q_dddot, ref.q_ddddot, self._M)
+            if guard:
+                # the filter acts on the spring torque this command settles to (below); where it
+                # limits, the target is the limited torque and the law's derivatives are dropped
+                settled = tau_ref if torque_request is not None else torque.settled(
+                    K, D, tau_ref, e_dot, ref.q_ddot, ref.q_dddot, ref.q_ddddot, self._M)
+                limited, f_e, f_p = filt.limit(settled, q_dot)
+                target = limited  # what an unloading aims at (never the law's unsettled tau*)
+                if limited != settled:
+                    ratio = min(1.0, max(0.0, limited / settled))
+                    K, D = K * ratio, D * ratio
+                    tau_ref = limited
+                    e_lim, p_lim = e_lim or f_e, p_lim or f_p
+                    tau_ff = torque.feedforward(0.0, 0.0, tau_ref, 0.0, 0.0, q_ddot, 0.0, 0.0)
+                    tau_m_req = torque.motor_torque(tau_ref, tau, 0.0, tau_dot, tau_ff)
+                unload = f_p or filt.urgent(tau, q_dot)
+            elif stop and filt.on:  # a controlled stop unloads the spring within P_max as well
+                target = tau_ref
+                unload = filt.urgent(tau, q_dot)
+            if unload and tau * target >= 0.0 and abs(tau) <= abs(target):
+                unload = False  # nothing to unload: the spring is below its target (the loop loads it)
+            if unload:
+                tau_ref = filt.unloading_target(target, tau, q_dot)
+                tau_ff = torque.feedforward(0.0, 0.0, tau_ref, 0.0, 0.0, q_ddot, 0.0, 0.0)
+                tau_m_req = tau_ff + self._unload_kp * (tau_ref - tau) - self._unload_kd * tau_dot
+        current, tau_m, saturated = torque.current(tau_m_req)
 
         applied = self._tau_m_applied + self._old_share(sample.latency) * (
             self._tau_m_before - self._tau_m_applied)
@@ -299,9 +355,9 @@ class SafetyController:
         mon = self.monitor
         P_act = tau * q_dot
         spring = 0.5 * tau * tau / self._k
-        if torque_request is not None:  # what the load could receive: the spring, or the tank
-            level = self.torque_filter.level
-            E_avail = spring if spring > level else level
+        energy = load_energy(q_dot, tau, self._M, self._k)
+        if guarded:  # what the load could receive: its budget (filter rule 2)
+            E_avail = max(self.filter.energy_max - (energy - spring), spring)
         elif impedance_request is not None:
             E_avail = spring + self.impedance.potential(e, K_field)
         else:
@@ -324,23 +380,58 @@ class SafetyController:
             E_avail=E_avail, delivered=limits.delivered, available=limits.available,
             power_excess=limits.power_excess if math.isfinite(self._power_max) else math.nan,
             tau_request=math.nan if torque_request is None else torque_request.tau,
+            load_energy=energy, guarded=guarded and filt.on,
+            unloaded=stop and sample.valid and self._unloaded(tau, q_dot, theta_dot, tau_m),
         )
 
+    def torque_off(self) -> None:
+        """The command of this cycle was not sent (torque off): the estimator and the energy
+        monitor take the flywheel torque as zero from here."""
+        self._tau_m_applied = 0.0
 
-def held_spring_torque(config: Config, scenario: Scenario) -> float:
+    def _unloaded(self, tau: float, q_dot: float, theta_dot: float, tau_m: float) -> bool:
+        """A controlled stop is complete: the load slower than ``supervisor.stop_speed`` and a
+        torque-off now releasing at most ``stop_release_power`` of P_max (with P_max = 0: the
+        spring within ``release.min_torque``)."""
+        if abs(q_dot) >= self._stop_speed:
+            return False
+        if self._stop_power <= 0.0:
+            return abs(tau) <= self._min_torque
+        return torque_off_within(self.release_model, tau, q_dot, theta_dot, tau_m, self._stop_power)
+
+
+def policy_hold_cap(config: Config) -> tuple[float, float]:
+    """(Nm, s): the energy/power filter's hold cap for a policy's requests and the reaction delay
+    it was derived for: the release-aware law's cap; with the paper's law the same derivation
+    (:func:`~sea_hil.control.release.detectable_hold`: a release is seen only after the load moved
+    a count, whatever the law); (inf, NaN) with modulation off."""
+    safety = config.controller.safety
+    if safety.modulation is SafetyMode.OFF:
+        return math.inf, math.nan
+    cap = hold_torque_cap(config)
+    if math.isfinite(cap.torque):
+        return cap.torque, cap.delay
+    return detectable_hold(config)
+
+
+def held_spring_torque(config: Config, scenario: Scenario, guarded: bool = False) -> float:
     """Spring torque (Nm) the law in force renders with the load held still at the scenario's
-    initial q: ``tau* = K e`` with ``e = q*(0) - q`` (cap and energy limit included)."""
+    initial q: ``tau* = K e`` with ``e = q*(0) - q`` (cap and energy limit included); ``guarded``
+    (a policy is in charge): within the energy filter's hold cap as well."""
     q = scenario.config.initial_state.q
     e = ReferenceTrajectory(scenario.config.reference)(0.0).q - q
     law = ImpedanceLaw(config.rig, config.controller, config.supervisor.category1_damping,
                        hold_torque_cap(config).torque)
-    K = law.gains(e, 0.0, False)[0]
-    return K * e
+    held = law.gains(e, 0.0, False)[0] * e
+    if guarded:
+        cap = policy_hold_cap(config)[0]
+        held = max(-cap, min(cap, held))
+    return held
 
 
-def resolve_held(scenario: Scenario, config: Config) -> Scenario:
+def resolve_held(scenario: Scenario, config: Config, guarded: bool = False) -> Scenario:
     """A scenario whose ``initial_state.held`` is replaced by the spring torque the law in force
     holds there (:func:`held_spring_torque`); other scenarios unchanged."""
     if not scenario.config.initial_state.held:
         return scenario
-    return scenario.with_spring_torque(held_spring_torque(config, scenario))
+    return scenario.with_spring_torque(held_spring_torque(config, scenario, guarded))

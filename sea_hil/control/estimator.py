@@ -1,5 +1,10 @@
 """State estimation from encoder counts: q, theta, tau = k (theta - q) and their rates.
 
+Two estimators, ``estimator.kind``: ``kalman`` (the default, :mod:`sea_hil.control.kalman`: a
+Kalman filter on the SEA model from both encoders and the commanded current) and ``difference``
+(this module, :class:`DifferenceEstimator`, described below).  :func:`make_estimator` builds the
+configured one; both give the same attributes and the memory the stability check perturbs.
+
 Positions come straight from the unwrapped counts (``protocol.EncoderScale``: belt ratio and
 resolution).  The spring torque is the paper's torque "sensor", ``tau = k (theta - q)``.
 
@@ -36,9 +41,55 @@ last velocity, rates are held, the observer integrates its model.
 from __future__ import annotations
 
 import math
+from typing import Protocol
 
-from sea_hil.config.model import EstimatorConfig, LoadAcceleration, RigConfig
+from sea_hil.config.model import EstimatorConfig, EstimatorKind, LoadAcceleration, RigConfig
+from sea_hil.errors import ConfigError
 from sea_hil.protocol.units import EncoderScale
+
+
+class Estimator(Protocol):
+    """What the controller and the stability check use of an estimator (SI units)."""
+
+    q: float
+    theta: float
+    tau: float
+    q_dot: float
+    theta_dot: float
+    tau_dot: float
+    q_ddot: float
+    q_dddot: float
+    tau_ext: float
+
+    @property
+    def memory_names(self) -> tuple[str, ...]: ...
+    def memory_in_use(self, kind: LoadAcceleration) -> tuple[int, ...]: ...
+    def observer_states(self) -> tuple[str, ...]: ...
+    def reset(self) -> None: ...
+    def settle_samples(self) -> int: ...
+    def load_acceleration(self, kind: LoadAcceleration) -> float: ...
+    def update_counts(self, motor_counts: int, load_counts: int, valid: bool = True,
+                      dt: float | None = None, tau_m: float = 0.0) -> None: ...
+    def update(self, theta: float, q: float, valid: bool = True, dt: float | None = None,
+               tau_m: float = 0.0) -> None: ...
+    def memory(self) -> tuple[float, ...]: ...
+    def set_memory(self, values: tuple[float, ...] | list[float]) -> None: ...
+    def velocity_delay(self) -> float: ...
+
+
+def make_estimator(rig: RigConfig, estimator: EstimatorConfig, higher_derivatives: bool,
+                   load_acceleration: LoadAcceleration) -> Estimator:
+    """The estimator ``estimator.kind`` names (``higher_derivatives``: the difference estimator's
+    filtered acceleration and jerk; the Kalman filter has them from its model)."""
+    if estimator.kind is EstimatorKind.KALMAN:
+        if load_acceleration is LoadAcceleration.DIFFERENCE:
+            raise ConfigError("controller.yaml", "torque_loop.load_acceleration", (
+                "'difference' is the difference estimator's second difference; with estimator.kind "
+                "'kalman' the load acceleration is the filter's model (use 'observer') or 'neglected'"))
+        from sea_hil.control.kalman import KalmanEstimator
+
+        return KalmanEstimator(rig, estimator)
+    return DifferenceEstimator(rig, estimator, higher_derivatives)
 
 
 def smoothing_factor(cutoff_hz: float, period: float) -> float:
@@ -52,12 +103,14 @@ def velocity_delay(cutoff_hz: float, period: float) -> float:
     return 0.5 * period + period * (1.0 - a) / a
 
 
-class StateEstimator:
+class DifferenceEstimator:
     """q, theta (rad), tau (Nm), q_dot, theta_dot (rad/s), q_ddot (rad/s^2), q_dddot (rad/s^3)."""
 
     __slots__ = (
         "_M",
         "_a",
+        "_bandwidth",
+        "_cutoff",
         "_first",
         "_h",
         "_higher",
@@ -82,6 +135,8 @@ class StateEstimator:
 
     def __init__(self, rig: RigConfig, estimator: EstimatorConfig, higher_derivatives: bool) -> None:
         self._scale = EncoderScale.from_rig(rig)
+        self._cutoff = estimator.velocity_cutoff
+        self._bandwidth = estimator.observer_bandwidth
         self._h = rig.period
         self._k = rig.plant.spring_stiffness
         self._M = rig.plant.load_inertia
@@ -114,25 +169,43 @@ class StateEstimator:
             return self.q_ddot
         return 0.0
 
-    @staticmethod
-    def memory_in_use(higher_derivatives: bool, kind: LoadAcceleration) -> tuple[int, ...]:
+    @property
+    def memory_names(self) -> tuple[str, ...]:
+        """Names of :meth:`memory`, in order."""
+        return self.MEMORY
+
+    def memory_in_use(self, kind: LoadAcceleration) -> tuple[int, ...]:
         """Indices of :data:`MEMORY` the control law depends on (the others are held constant)."""
         used = [0, 1, 2, 3]
-        if higher_derivatives:
+        if self._higher:
             used += [4, 5]
         if kind is LoadAcceleration.OBSERVER:
             used += [6, 7]
         return tuple(used)
 
+    def observer_states(self) -> tuple[str, ...]:
+        """Names of the momentum observer's memory (the stability report's "observer" group)."""
+        return ("momentum_integral", "tau_ext")
+
+    def settle_samples(self) -> int:
+        """Samples the momentum observer needs to settle (three of its time constants)."""
+        return math.ceil(3.0 / (2.0 * math.pi * self._bandwidth * self._h))
+
+    def velocity_delay(self) -> float:
+        """s: the low-frequency group delay of the velocities (:func:`velocity_delay`)."""
+        return velocity_delay(self._cutoff, self._h)
+
     def update_counts(self, motor_counts: int, load_counts: int, valid: bool = True,
-                      dt: float | None = None) -> None:
+                      dt: float | None = None, tau_m: float = 0.0) -> None:
         """One control period from unwrapped counts (ignored when ``valid`` is False)."""
         self.update(self._scale.theta(motor_counts), self._scale.q(load_counts), valid, dt)
 
-    def update(self, theta: float, q: float, valid: bool = True, dt: float | None = None) -> None:
+    def update(self, theta: float, q: float, valid: bool = True, dt: float | None = None,
+               tau_m: float = 0.0) -> None:
         """One control period from positions in rad; ``valid=False`` bridges (extrapolates).
 
-        ``dt`` (s) is the time since the previous valid sample (default: one period).
+        ``dt`` (s) is the time since the previous valid sample (default: one period); ``tau_m``
+        (the previous command) is not used by this estimator.
         """
         h = self._h
         if not valid:

@@ -29,7 +29,7 @@ MODE_PASSIVE = "passive"
 MODE_DISSIPATIVE = "dissipative"
 MODE_STOP = "stop"
 MODE_REFLEX = "reflex"  # the release-aware law's release reflex (control/release.py)
-MODE_TORQUE = "torque"  # a policy's torque request through the energy/power filter (control/torque_filter.py)
+MODE_TORQUE = "torque"  # a policy's torque request (then the energy/power filter, control/energy_filter.py)
 
 
 def impedance_torque(K: float, D: float, e: float, e_dot: float, M: float, q_ref_ddot: float) -> float:

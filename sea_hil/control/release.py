@@ -13,14 +13,18 @@ switching deflection the hold torque is ``sqrt(2 E_max K_nominal)`` and the rele
 Cap.  While held, ``|tau*|`` is limited to ``tau_cap`` (K reduced as in (17): ``K = tau_cap /
 |e|``), the largest hold the bound lets a reaction of delay ``d`` release within ``P_max``
 (:func:`hold_torque_cap`).  ``d`` is how long the reflex can take to see the release: the load,
-accelerated at ``tau_cap / M``, must move ``release.detection_counts`` encoder counts, seen at the
-next sample (``ceil(t_count / h)`` periods after a release just after a sample), plus
+accelerated at ``tau_cap / M``, must move :func:`detection_counts` encoder counts
+(``release.detection_counts`` plus a margin for ``rig.encoders.noise_counts``), seen at the next
+sample (``ceil(t_count / h)`` periods after a release just after a sample), plus
 ``rig.bus.command_latency``.  Cap and delay are solved together (a higher cap is seen sooner).
 
 Reflex (:class:`ReleaseReflex`).  Held = the load slower than ``release.held_speed`` with a spring
-torque above ``release.min_torque``; its position, or the farthest it is pulled against the spring
-since, is the anchor.  Released = it has moved ``detection_counts`` counts from the anchor towards
-the spring torque (a hand pulling moves it the other way).  Then, for at most
+torque above ``release.min_torque``, and an external torque (a hand, a wall: the momentum
+observer's estimate ``tau_ext``) balancing at least ``release.held_balance`` of it -- a load the
+actuator itself sets moving from rest is not held, so its first count of motion is no release;
+its position, or the farthest it is pulled against the spring since, is the anchor.  Released =
+it has moved :func:`detection_counts` counts from the anchor towards the spring torque (a hand pulling
+moves it the other way).  Then, for at most
 ``release.reflex_time``, the motor torque is ``-reflex_kp tau - reflex_kd tau_dot`` clamped to the
 amplifier: full torque towards null at first, then landing with the flywheel's relative speed
 damped; it ends when that command falls below ``release.min_torque`` (nothing left to null).  The
@@ -31,6 +35,7 @@ torque).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -52,19 +57,50 @@ class HoldCap:
     bound_at_cap: float  # W, the physical bound's peak power at the cap
 
 
+#: standard deviations of the difference of two noisy load encoder readings a release must exceed
+NOISE_SIGMAS = 4.0
+
+
+def detection_counts(config: Config) -> int:
+    """Load encoder counts of motion that mean "let go": ``release.detection_counts``, plus what
+    ``rig.encoders.noise_counts`` (std, counts) can fake between the anchor and a later sample
+    (:data:`NOISE_SIGMAS` standard deviations of their difference, rounded up)."""
+    noise = config.rig.encoders.noise_counts
+    margin = math.ceil(NOISE_SIGMAS * math.sqrt(2.0) * noise - 1e-9)
+    return config.controller.safety.release.detection_counts + margin
+
+
 def detection_time(config: Config, hold_torque: float) -> float:
     """s from a release (just after a sample) to the sample that sees the load moved
-    ``detection_counts`` counts, for a load accelerated at ``hold_torque / M``."""
+    :func:`detection_counts` counts, for a load accelerated at ``hold_torque / M``."""
     rig = config.rig
     h = rig.period
     if hold_torque <= 0.0:
         return math.inf
-    counts = config.controller.safety.release.detection_counts
+    counts = detection_counts(config)
     res = 2.0 * math.pi / rig.encoders.load_counts_per_rev
     t_move = math.sqrt(2.0 * counts * res * rig.plant.load_inertia / hold_torque)
     return h * math.ceil(t_move / h - 1e-12)
 
 
+@functools.lru_cache(maxsize=256)
+def detectable_hold(config: Config) -> tuple[float, float]:
+    """(Nm, s): the largest hold whose release, seen after :func:`detection_counts` load encoder
+    counts of motion and the command latency, the physical bound lets any law release within
+    P_max, and that reaction delay; cap and delay solved together (a higher hold is seen sooner).
+    The release-aware law's cap and the energy filter's for every policy (whatever the law)."""
+    safety, rig = config.controller.safety, config.rig
+    model = ReleaseModel.from_rig(rig)
+    h = rig.period
+    for k in range(1, MAX_DETECTION_PERIODS + 1):
+        d = k * h + rig.bus.command_latency
+        cap = largest_feasible_hold(model, safety.power_max, d)
+        if detection_time(config, cap) <= k * h + 1e-12:  # a release of this hold is seen in k periods
+            return cap, d
+    return 0.0, math.inf
+
+
+@functools.lru_cache(maxsize=256)
 def hold_torque_cap(config: Config) -> HoldCap:
     """The release-aware law's cap on the hold torque (module docstring); :class:`ConfigError`
     when a configured ``hold_torque_max`` is above what the bound allows (unless permitted)."""
@@ -73,16 +109,9 @@ def hold_torque_cap(config: Config) -> HoldCap:
     rig = config.rig
     model = ReleaseModel.from_rig(rig)
     latency = rig.bus.command_latency
-    h = rig.period
     if safety.modulation is not SafetyMode.RELEASE_AWARE:
         return HoldCap(math.inf, math.nan, math.nan, math.nan)
-    feasible, delay = 0.0, math.inf
-    for k in range(1, MAX_DETECTION_PERIODS + 1):
-        d = k * h + latency
-        cap = largest_feasible_hold(model, safety.power_max, d)
-        if detection_time(config, cap) <= k * h + 1e-12:  # a release of this hold is seen in k periods
-            feasible, delay = cap, d
-            break
+    feasible, delay = detectable_hold(config)
     if rel.hold_torque_max == 0.0:
         torque = feasible
     else:
@@ -104,13 +133,14 @@ def hold_torque_cap(config: Config) -> HoldCap:
 class ReleaseReflex:
     """Detects a release from the measured state and nulls the spring (module docstring)."""
 
-    __slots__ = ("_anchor", "_held", "_kd", "_kp", "_min_torque", "_res", "_sign", "_speed",
+    __slots__ = ("_anchor", "_balance", "_held", "_kd", "_kp", "_min_torque", "_res", "_sign", "_speed",
                  "_time", "_until", "active", "count")
 
     def __init__(self, config: Config) -> None:
         rel = config.controller.safety.release
-        self._res = rel.detection_counts * 2.0 * math.pi / config.rig.encoders.load_counts_per_rev
+        self._res = detection_counts(config) * 2.0 * math.pi / config.rig.encoders.load_counts_per_rev
         self._speed = rel.held_speed
+        self._balance = rel.held_balance
         self._min_torque = rel.min_torque
         self._kp = rel.reflex_kp
         self._kd = rel.reflex_kd
@@ -126,8 +156,10 @@ class ReleaseReflex:
         self._until = -math.inf
         self.active = False
 
-    def update(self, t: float, q: float, q_dot: float, tau: float, tau_dot: float) -> bool:
-        """One valid sample (s, rad, rad/s, Nm, Nm/s); True while the reflex acts."""
+    def update(self, t: float, q: float, q_dot: float, tau: float, tau_dot: float,
+               tau_ext: float = math.nan) -> bool:
+        """One valid sample (s, rad, rad/s, Nm, Nm/s; ``tau_ext`` the estimated external torque on
+        the load, Nm, NaN = unknown: the speed alone decides); True while the reflex acts."""
         if self.active:
             nulled = abs(self.torque(tau, tau_dot)) < self._min_torque  # nothing left to null
             if t >= self._until or nulled:
@@ -140,7 +172,8 @@ class ReleaseReflex:
         sign = math.copysign(1.0, tau)
         if self._held and sign != self._sign:
             self._held = False
-        if not self._held and abs(q_dot) < self._speed:  # the load is held here, against tau
+        balanced = not -tau_ext * sign < self._balance * abs(tau)  # NaN: unknown, counts as balanced
+        if not self._held and abs(q_dot) < self._speed and balanced:  # held here, against tau
             self._held = True
             self._anchor, self._sign = q, sign
         if not self._held:

@@ -10,8 +10,9 @@ Linear model, one control period ``h = 1 / rig.control_rate``, state at the samp
 * latency: the current computed from sample n takes effect ``d`` after it, so the previous one
   (``u_prev``, a state) acts for the first ``d`` of each period; every ``d`` in
   ``[0, rig.bus.command_latency]`` is checked (0: the lockstep rig; a CAN bus ~0.45 ms);
-* estimator: the real :class:`~sea_hil.estimator.StateEstimator` (backward difference + low-pass,
-  optional higher derivatives), linear in its memory and the sample;
+* estimator: the real one (:func:`~sea_hil.control.estimator.make_estimator`: the Kalman filter
+  on the SEA model, or backward difference + low-pass with optional higher derivatives), linear in
+  its memory, the sample and the previous command (the Kalman filter's input);
 * control law: the real :meth:`~sea_hil.torque_control.TorqueController.command` for fixed K, D
   in regulation, unclamped.
 
@@ -41,13 +42,14 @@ free by design, so an eigenvalue at exactly 1 is that free mode and counts as re
 from __future__ import annotations
 
 import cmath
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from sea_hil.config.model import Config, LoadAcceleration, SafetyMode, TorqueLaw
-from sea_hil.control.estimator import StateEstimator, velocity_delay
+from sea_hil.control.estimator import Estimator, make_estimator
 from sea_hil.control.impedance import max_modulated_damping, nominal_damping
 from sea_hil.control.release import ReleaseReflex
 from sea_hil.control.torque_loop import TorqueController
@@ -125,22 +127,16 @@ class StabilityReport:
     current_lag: float  # s
     points: tuple[OperatingPoint, ...]
     min_damping: float = 0.0  # controller.stability_min_damping
+    rendered: tuple[float, float] = (math.nan, math.nan)  # Hz, -: rendered_impedance() at the nominal point
 
     @property
     def ok(self) -> bool:
         return all(p.ok for p in self.points)
 
     def rendered_impedance(self) -> tuple[float, float]:
-        """(natural frequency Hz, damping ratio) of the impedance rendered on the load at the
-        nominal point: of its two closed-loop modes taken as one ``s^2 + 2 zeta w s + w^2``."""
-        modes = self.points[0].rendered
-        if len(modes) != 2:
-            return math.nan, math.nan
-        s1, s2 = (cmath.log(m.eigenvalue) * self.rate for m in modes)
-        w = math.sqrt(abs((s1 * s2).real))
-        if w == 0.0:
-            return 0.0, 1.0
-        return w / (2.0 * math.pi), -(s1 + s2).real / (2.0 * w)
+        """(natural frequency Hz, damping ratio) of the impedance the loop renders on the load at the
+        nominal point (:func:`rendered_impedance`)."""
+        return self.rendered
 
 
 def _plant_matrices(config: Config) -> tuple[np.ndarray, np.ndarray, list[str]]:
@@ -155,38 +151,41 @@ def _plant_matrices(config: Config) -> tuple[np.ndarray, np.ndarray, list[str]]:
     return A[:n, :n], Bu[:n, 0], groups
 
 
-def _estimator_setup(config: Config) -> tuple[bool, tuple[int, ...]]:
-    """(estimator built with higher derivatives, indices of its memory the law depends on)."""
+def _estimator_setup(config: Config) -> tuple[Estimator, tuple[int, ...]]:
+    """(the configured estimator, indices of its memory the law depends on)."""
     loop = config.controller.torque_loop
     higher = loop.higher_derivatives or loop.load_acceleration is LoadAcceleration.DIFFERENCE
-    return higher, StateEstimator.memory_in_use(higher, loop.load_acceleration)
+    est = make_estimator(config.rig, config.controller.estimator, higher, loop.load_acceleration)
+    return est, est.memory_in_use(loop.load_acceleration)
 
 
-def _estimator_maps(config: Config) -> tuple[np.ndarray, np.ndarray]:
-    """(Fe, Fy): est_new = Fe est_prev + Fy [theta, q], read off the real estimator (the memory it
-    uses: positions, velocities, and the higher derivatives and the observer where enabled)."""
-    higher, used = _estimator_setup(config)
+def _estimator_maps(config: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(Fe, Fy, Fu): est_new = Fe est_prev + Fy [theta, q] + Fu tau_m_prev, read off the real
+    estimator (the memory the law uses; ``tau_m_prev``, Nm, the previous cycle's command)."""
+    est, used = _estimator_setup(config)
     ne = len(used)
-    est = StateEstimator(config.rig, config.controller.estimator, higher)
-    size = len(StateEstimator.MEMORY)
+    size = len(est.memory_names)
     Fe = np.zeros((ne, ne))
     Fy = np.zeros((ne, 2))
-    for j in range(ne + 2):
+    Fu = np.zeros(ne)
+    for j in range(ne + 3):
         prev = [0.0] * size
-        sample = [0.0, 0.0]
+        sample = [0.0, 0.0, 0.0]
         if j < ne:
             prev[used[j]] = 1.0
         else:
             sample[j - ne] = 1.0
         est.set_memory(prev)
-        est.update(sample[0], sample[1])
+        est.update(sample[0], sample[1], tau_m=sample[2])
         memory = est.memory()
         col = np.array([memory[i] for i in used])
         if j < ne:
             Fe[:, j] = col
-        else:
+        elif j < ne + 2:
             Fy[:, j - ne] = col
-    return Fe, Fy
+        else:
+            Fu[:] = col
+    return Fe, Fy, Fu
 
 
 #: the operating point of the release-aware law's reflex (its own law, control/release.py)
@@ -199,12 +198,11 @@ def _law_row(config: Config, K: float, D: float, ne: int, reflex: bool = False) 
     rig, ctrl = config.rig, config.controller
     torque = TorqueController(rig, ctrl)
     release = ReleaseReflex(config)
-    higher, used = _estimator_setup(config)
-    est = StateEstimator(rig, ctrl.estimator, higher)
+    est, used = _estimator_setup(config)
     M = rig.plant.load_inertia
     g = np.zeros(ne)
     for j in range(ne):
-        memory = [0.0] * len(StateEstimator.MEMORY)
+        memory = [0.0] * len(est.memory_names)
         memory[used[j]] = 1.0
         est.set_memory(memory)
         q_ddot = est.load_acceleration(ctrl.torque_loop.load_acceleration)
@@ -234,27 +232,71 @@ def closed_loop(config: Config, K: float, D: float, latency: float | None = None
     _, Gamma_d = zero_order_hold(A, b, d)
     b_old = Phi_rest @ Gamma_d  # the previous command, acting over [0, d)
     b_new = Gamma_rest  # this sample's command, over [d, h)
-    Fe, Fy = _estimator_maps(config)
+    Fe, Fy, Fu = _estimator_maps(config)
+    # the estimator's input is the previous command in Nm: the state u_prev is in A
+    Fu = Fu * config.rig.plant.belt_ratio * config.rig.amplifier.torque_constant
     nx, ne = Ad.shape[0], Fe.shape[0]
     g = _law_row(config, K, D, ne, reflex)
     C = np.zeros((2, nx))
     C[0, 0] = 1.0  # theta
     C[1, 2] = 1.0  # q
     u_from_x = g @ Fy @ C  # this sample's command from the plant state ...
-    u_from_est = g @ Fe  # ... and from the estimator's memory
+    u_from_est = g @ Fe  # ... and from the estimator's memory ...
+    u_from_u = float(g @ Fu)  # ... and from the previous command (the Kalman filter's input)
     n = nx + 1 + ne
     Acl = np.zeros((n, n))
     Acl[:nx, :nx] = Ad + np.outer(b_new, u_from_x)
-    Acl[:nx, nx] = b_old
+    Acl[:nx, nx] = b_old + b_new * u_from_u
     Acl[:nx, nx + 1:] = np.outer(b_new, u_from_est)
     Acl[nx, :nx] = u_from_x
+    Acl[nx, nx] = u_from_u
     Acl[nx, nx + 1:] = u_from_est
     Acl[nx + 1:, :nx] = Fy @ C
+    Acl[nx + 1:, nx] = Fu
     Acl[nx + 1:, nx + 1:] = Fe
-    _higher, used = _estimator_setup(config)
-    observer = ("momentum_integral", "tau_ext")
-    memory_groups = ["observer" if StateEstimator.MEMORY[i] in observer else "estimator" for i in used]
+    est, used = _estimator_setup(config)
+    observer = est.observer_states()
+    memory_groups = ["observer" if est.memory_names[i] in observer else "estimator" for i in used]
     return Acl, [*groups, "transport delay", *memory_groups]
+
+
+def rendered_impedance(config: Config, K: float, D: float, latency: float) -> tuple[float, float]:
+    """(natural frequency Hz, damping ratio) of the impedance the closed loop renders on the load.
+
+    What a hand feels: the loop's compliance from an external torque on the load to its position,
+    ``G(z)``, inverted to the impedance ``Z = 1 / G`` at ``z = exp(j w h)`` and fitted by least
+    squares to ``K_r - M_r w^2 + j D_r w`` over 0.2 .. 1 times the commanded natural frequency;
+    ``f = sqrt(K_r / M_r) / 2 pi``, ``zeta = D_r / (2 sqrt(K_r M_r))``.  An eigenvalue pair would
+    do only while the rendered modes are a clear complex pair; a well-tracked, critically damped
+    impedance splits into several real modes near the ideal double root.  (NaN, NaN) for K = 0.
+    """
+    if K <= 0.0:
+        return math.nan, math.nan
+    rig = config.rig
+    h, M = rig.period, rig.plant.load_inertia
+    Acl, _groups = closed_loop(config, K, D, latency)
+    A, _b, _ = _plant_matrices(config)
+    b_ext = np.zeros(A.shape[0])
+    b_ext[3] = 1.0 / M  # a torque on the load (Nm), held over the period
+    _, gamma = zero_order_hold(A, b_ext, h)
+    n = Acl.shape[0]
+    g_in = np.zeros(n, dtype=complex)
+    g_in[:A.shape[0]] = gamma
+    w0 = math.sqrt(K / M)
+    ws = np.linspace(0.2, 1.0, 10) * w0
+    Z = []
+    for w in ws:
+        z = cmath.exp(1j * w * h)
+        x = np.linalg.solve(z * np.eye(n) - Acl, g_in)
+        Z.append(1.0 / complex(x[2]))  # q per Nm -> Nm per rad
+    Zr = np.array([v.real for v in Z])
+    Zi = np.array([v.imag for v in Z])
+    (K_r, minus_M), *_ = np.linalg.lstsq(np.column_stack([np.ones_like(ws), ws ** 2]), Zr, rcond=None)
+    D_r = float(np.dot(Zi, ws) / np.dot(ws, ws))
+    M_r = -float(minus_M)
+    if K_r <= 0.0 or M_r <= 0.0:
+        return math.nan, math.nan
+    return math.sqrt(K_r / M_r) / (2.0 * math.pi), D_r / (2.0 * math.sqrt(K_r * M_r))
 
 
 def _rendered_pair(lam: np.ndarray, ideal: list[complex]) -> set[int]:
@@ -378,11 +420,13 @@ def analyse(config: Config) -> StabilityReport:
             # worst first: an offending mode, then the largest loop |lambda|, then the least damping
             candidates.append(((offending is not None, loop.loop_radius, -loop.loop_damping), loop))
         result.append(max(candidates, key=lambda c: c[0])[1])
+    nominal = result[0]
     return StabilityReport(
         rate=rig.control_rate, margin=stability_margin(config),
-        estimator_delay=velocity_delay(ctrl.estimator.velocity_cutoff, rig.period),
+        estimator_delay=_estimator_setup(config)[0].velocity_delay(),
         transport_delay=rig.bus.command_latency, current_lag=rig.amplifier.current_time_constant,
-        points=tuple(result), min_damping=ctrl.stability_min_damping)
+        points=tuple(result), min_damping=ctrl.stability_min_damping,
+        rendered=rendered_impedance(config, nominal.K, nominal.D, nominal.latency))
 
 
 def describe_mode(m: Mode) -> str:
@@ -392,8 +436,12 @@ def describe_mode(m: Mode) -> str:
             f"f_n = {m.frequency:.2f} Hz, zeta = {m.damping:+.3f} ({kind})")
 
 
+@functools.lru_cache(maxsize=256)
 def check_stability(config: Config) -> StabilityReport:
-    """:func:`analyse`, raising :class:`ConfigError` naming the gain keys, radius and mode."""
+    """:func:`analyse`, raising :class:`ConfigError` naming the gain keys, radius and mode.
+
+    Pure and memoised per configuration (a campaign builds a controller per episode from a few
+    hundred configurations); a refused one is checked again each time."""
     ctrl = config.controller
     if ctrl.impedance.torque_law is TorqueLaw.INTRINSIC and ctrl.impedance.nominal_stiffness_ratio != 1.0:
         raise ConfigError("controller.yaml", "impedance.torque_law/nominal_stiffness_ratio", (

@@ -72,6 +72,25 @@ class TorqueController:
             return -i_max, -i_max * self.nm_per_amp, True
         return i, tau_m, False
 
+    def settled(self, K: float, D: float, tau_ref: float, e_dot: float, q_ref_ddot: float,
+                q_ref_dddot: float, q_ref_ddddot: float, M: float) -> float:
+        """The spring torque (Nm) eq. (9) settles to while the reference's derivatives persist.
+
+        In steady state the flywheel follows the load (``tau_m = tau + B q_ddot``), so (9) settles at
+        ``tau* + (kd tau*_dot + s (B/k) tau*_ddot) / (1 + kp)`` (cascaded law): a reference whose
+        derivatives persist without the reference moving (a ``q*_dot`` the load does not follow, a
+        feed-forward ``q*_dd``, ``q*^(3)``, ``q*^(4)``) shifts the spring torque past ``tau*``.  The
+        rate terms are the law's with the reference's accelerations only (``e_ddot -> q*_dd``,
+        ``e^(3) -> q*^(3)``): the load's own acceleration, estimated, is the noisiest signal of the
+        loop and does not shift the settle point (the ``B q_ddot`` term moves the flywheel along).
+        """
+        rate = K * e_dot + D * q_ref_ddot + M * q_ref_dddot
+        if self.intrinsic:
+            accel = D * q_ref_dddot + M * q_ref_ddddot
+        else:
+            accel = K * q_ref_ddot + D * q_ref_dddot + M * q_ref_ddddot
+        return tau_ref + (self.kd * rate + self.ff_scale * self.B / self.k * accel) / (1.0 + self.kp)
+
     def command(self, K: float, D: float, e: float, e_dot: float, e_ddot: float, e_dddot: float,
                 q_ddot: float, tau: float, tau_dot: float, q_ref_ddot: float, q_ref_dddot: float,
                 q_ref_ddddot: float, M: float) -> tuple[float, float, float]:

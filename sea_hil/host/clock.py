@@ -63,8 +63,9 @@ class LockstepClock:
     lockstep = True
 
     def __init__(self, start: float = 0.0, epoch_ns: int = 0,
-                 perf: Callable[[], float] = time.perf_counter) -> None:
+                 perf: Callable[[], float] = time.perf_counter, delay: float = 0.0) -> None:
         self._t = start
+        self.delay = delay  # s, the simulated sample-to-command latency (the rig's command_delay)
         self.epoch_ns = int(epoch_ns)
         self.perf = perf
         self.on_advance: list[Callable[[], object]] = []
@@ -82,10 +83,10 @@ class LockstepClock:
         """Log time in ns since the Unix epoch: ``epoch_ns`` + simulated time."""
         return self.epoch_ns + round(self._t * 1e9)
 
-    @staticmethod
-    def command_delay(t_sample: float, t_sent: float) -> float:
-        """0: the lockstep rig applies a command over the whole period after the Sync it answers."""
-        return 0.0
+    def command_delay(self, t_sample: float, t_sent: float) -> float:
+        """The simulated latency: the lockstep rig applies a command that long after the Sync it
+        answers (its ``command_delay``; 0 = over the whole period)."""
+        return self.delay
 
 
 @dataclass

@@ -11,14 +11,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 from sea_hil.config.model import Config
 from sea_hil.control.controller import ControlOutput, SafetyController, Sample
 from sea_hil.control.reference import REGULATION, Reference
-from sea_hil.host.link import Exchange
-from sea_hil.protocol.frames import AmpCommand, AmpState, EncoderFeedback
+from sea_hil.host.transport import Exchange, Health
+from sea_hil.protocol.frames import AmpCommand, AmpFault, AmpState, AmpStatus, EncoderFeedback
 from sea_hil.protocol.units import CountUnwrapper, EncoderScale
 from sea_hil.safety.supervisor import Decision, Observation, Reason, State, Supervisor
 
@@ -26,23 +25,7 @@ if TYPE_CHECKING:
     from sea_hil.host.policy import PolicyRunner
 
 
-@dataclass(frozen=True, slots=True)
-class Health:
-    """What the host shell knows of the rig's health this cycle (times in s)."""
-
-    heartbeat_node: str = ""  # the watched node heard from longest ago
-    heartbeat_age: float = 0.0
-    node_problem: str = ""  # a heartbeat reported BOOT, FAULT or a new protocol version
-    duplicate_node: str = ""  # a second node answers with a rig node's frame ID
-    emergency: str = ""
-    bus_error: str = ""
-    error_frames: int = 0  # CAN error frames received since the last cycle
-    bus_passive: bool = False  # the host's CAN controller is error-passive
-    stalled: bool = False
-
-
-@dataclass(frozen=True, slots=True)
-class SupervisorRecord:
+class SupervisorRecord(NamedTuple):
     """Supervisor state for the log (/safety/supervisor)."""
 
     t: float
@@ -68,6 +51,7 @@ class ControlCycle:
         self.load = CountUnwrapper(counts_modulo)
         self._rejected_modulo = rejected_modulo
         self._rejected_baseline = 0
+        self._last_t: float | None = None  # s, the previous cycle's sample instant (its interval)
         #: a user's policy (sea_hil.host.policy), called while RUNNING; None = the reference
         self.policy: PolicyRunner | None = None
         self._last_output: ControlOutput | None = None
@@ -116,15 +100,23 @@ class ControlCycle:
             error_frames=health.error_frames,
             bus_passive=health.bus_passive,
             amp_fault=st is not None and st.state is AmpState.FAULT,
+            amp_detail=_amp_detail(st) if st is not None and st.state is not AmpState.ENABLED else "",
+            encoder_detail=(_encoder_detail(fb) if fb is not None and (fb.motor_error or fb.load_error)
+                            else ""),
             amp_enabled=st is None or st.state is AmpState.ENABLED,
             amp_status_ok=st is not None,
             rejected_commands_delta=rejected_delta,
             emergency=health.emergency, bus_error=health.bus_error,
             overrun=overrun or late, E_p=output.E_p, P_act=output.P_act, delivered=output.delivered,
-            available=output.available,
+            available=output.available, load_energy=output.load_energy, guarded=output.guarded,
+            unloaded=output.unloaded,
             power_excess=0.0 if math.isnan(output.power_excess) else output.power_excess,
             active=output.active,
-            stalled=health.stalled)
+            stalled=health.stalled,
+            latency=latency, interval=t - self._last_t if self._last_t is not None else 0.0,
+            balance=output.balance,
+            balance_tolerance=self.controller.monitor.tolerance() if output.active else 0.0)
+        self._last_t = t
         decision = self.supervisor.step(obs)
         if fault or (end and decision.state is State.RUNNING):  # the policy's error or end
             stop = self.supervisor.trip(t_bringup, Reason.EXCEPTION if fault else Reason.END_OF_RUN,
@@ -142,14 +134,16 @@ class ControlCycle:
         if decision.state is State.RUNNING:
             state = runner.state(sample.t, cycle, est, sample.valid, self._last_output, decision.state.value)
             request, late, fault, end = runner(state)
-        output = self._last_output = controller.control(sample, est, request, stop=decision.dissipative_stop)
+        output = self._last_output = controller.control(sample, est, request, stop=decision.dissipative_stop,
+                                                        guarded=True)
         return output, late, fault, end
 
-    @staticmethod
-    def command(decision: Decision, output: ControlOutput | None, cycle: int) -> AmpCommand:
-        """The AmpCommand that answers Sync ``cycle``: the current, or a disable when torque is off."""
+    def command(self, decision: Decision, output: ControlOutput | None, cycle: int) -> AmpCommand:
+        """The AmpCommand that answers Sync ``cycle``: the current, or a disable when torque is off
+        (the controller is told: its estimator then takes the flywheel torque as zero)."""
         if decision.torque_enabled and output is not None:
             return AmpCommand(current=output.current, enable=True, sync_echo=cycle)
+        self.controller.torque_off()
         return AmpCommand(current=0.0, enable=False, sync_echo=cycle)
 
     def record(self, t: float, changed: bool) -> SupervisorRecord:
@@ -158,3 +152,17 @@ class ControlCycle:
         return SupervisorRecord(t=t, state=sup.state.value, reason_code=int(sup.reason),
                                 reason=sup.reason.name, reason_text=sup.text,
                                 stop_category=sup.stop_category, changed=changed)
+
+
+def _amp_detail(st: AmpStatus) -> str:
+    """``"state FAULT, latched OVERCURRENT, 10.20 A, 23.9 V"``: what an AmpStatus said."""
+    faults = [f.name for f in AmpFault if f and f in st.faults and f.name]
+    latched = f", latched {'|'.join(faults)}" if faults else ""
+    return f"state {st.state.name}{latched}, measured current {st.current:.2f} A, bus {st.bus_voltage:.1f} V"
+
+
+def _encoder_detail(fb: EncoderFeedback) -> str:
+    """Which encoder the board flagged."""
+    which = [name for name, bad in (("motor", fb.motor_error), ("load", fb.load_error)) if bad]
+    return f"{' and '.join(which)} encoder flagged"
+

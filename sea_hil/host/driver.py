@@ -1,14 +1,15 @@
-"""The host driver: a thin facade over the link, the node monitor, bring-up, the cycle and the watchdog.
+"""The host driver: bring-up, the control loop and shutdown over a :class:`~sea_hil.host.transport.Transport`.
 
 This is the imperative shell around the pure core (controller, supervisor).  It talks to the rig
-only through a ``can.BusABC`` and the typed protocol, so the same code drives the in-process
-virtual rig (lockstep through :class:`~sea_hil.host.lockstep.LockstepBus`, or real time), a
-virtual rig in another process, or real hardware on SocketCAN, PCAN, ....
+only through the transport's few calls, as libfranka's control loop talks to ``RobotControl``:
+sea-hil's own protocol on any python-can bus (:class:`~sea_hil.host.native.NativeTransport`: the
+in-process virtual rig in lockstep or real time, a virtual rig in another process, real hardware on
+SocketCAN, PCAN, ...), or the virtual rig called directly (:class:`~sea_hil.direct_rig.DirectRig`).
 
 One cycle (see docs/architecture.md)::
 
-    sleep to t0 + k*period -> link.exchange: Sync(k), EncoderFeedback(k), AmpStatus(k) until the
-    feedback deadline -> cycle.step: controller, supervisor -> link.send(AmpCommand(k))
+    sleep to t0 + k*period -> transport.exchange: Sync(k), feedback(k), status(k) until the
+    feedback deadline -> cycle.step: controller, supervisor -> transport.command(AmpCommand(k))
     -> heartbeat if due, stall watchdog fed -> records to the log queue
 
 Nothing on this path touches the disk, blocks beyond the feedback deadline or formats log
@@ -18,25 +19,22 @@ the logger's queue.
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 from collections.abc import Callable
 
-import can
-
 from sea_hil.config.model import Config
-from sea_hil.control.controller import ControlOutput
+from sea_hil.control.controller import ControlOutput, SafetyController
 from sea_hil.control.reference import Reference
 from sea_hil.errors import BringupError
-from sea_hil.host.bringup import BringUp
 from sea_hil.host.clock import Clock, RealtimeSettings
-from sea_hil.host.cycle import ControlCycle, Health
-from sea_hil.host.link import RigLink
-from sea_hil.host.nodes import WATCHED_NODES, NodeMonitor
+from sea_hil.host.cycle import ControlCycle
+from sea_hil.host.policy import PolicyRunner
 from sea_hil.host.stats import CycleTiming, RunStats, RunSummary
+from sea_hil.host.transport import Health, Transport
 from sea_hil.host.watchdog import StallWatchdog
 from sea_hil.log.contract import Logger
-from sea_hil.protocol.codec import Codec
-from sea_hil.protocol.frames import AmpCommand, NodeState
+from sea_hil.protocol.frames import AmpCommand
 from sea_hil.safety.supervisor import NORMAL_REASONS, Decision, Reason, State, Supervisor
 
 #: per-cycle records, each logged from the same ControlOutput (each topic keeps its own fields)
@@ -46,63 +44,81 @@ DRAIN_QUIET = 0.02
 
 
 class Driver:
-    """Host side of one axis on any python-can bus.
+    """Host side of one axis, over any :class:`~sea_hil.host.transport.Transport`.
 
     ``clock`` is a :class:`~sea_hil.host.clock.RealTimeClock` or a
     :class:`~sea_hil.host.clock.LockstepClock`; ``realtime`` (real-time runs only) are the
     scheduling settings to apply, and with them the stall watchdog runs.  ``reference`` is
-    q*(t) of the scenario.
+    q*(t) of the scenario.  Callers use the methods below, never the parts.
     """
 
-    def __init__(self, bus: can.BusABC, config: Config, *, clock: Clock, logger: Logger | None = None,
-                 reference: Callable[[float], Reference] | None = None, channel: str = "",
+    def __init__(self, transport: Transport, config: Config, *, clock: Clock, logger: Logger | None = None,
+                 reference: Callable[[float], Reference] | None = None,
                  realtime: RealtimeSettings | None = None) -> None:
-        self.bus = bus
+        self.transport = transport
         self.config = config
         self.clock = clock
         self.logger = logger
         self.realtime = realtime
         self.period = config.rig.period
-        self.codec = Codec(axis=config.rig.bus.axis)
-        self.nodes = NodeMonitor(clock.now, config.supervisor.max_clock_drift)
-        self.link = RigLink(bus, self.codec, clock, self.period, logger=logger, channel=channel,
-                            on_received=self.nodes.update)
-        # the watched nodes' heartbeat period sets the supervisor's heartbeat timeout
-        self.supervisor = Supervisor(config, max(self.codec.heartbeat_period(n) for n in WATCHED_NODES))
-        self.cycle = ControlCycle(config, self.supervisor, self.codec.counts_modulo,
-                                  self.codec.rejected_modulo, reference)
+        self.supervisor = Supervisor(config, transport.heartbeat_timeout)
+        self.cycle = ControlCycle(config, self.supervisor, transport.counts_modulo, transport.rejected_modulo,
+                                  reference)
         self.stall: StallWatchdog | None = None
         self.last_output: ControlOutput | None = None
         self.realtime_report: list[str] = []  # what the real-time settings did (real time only)
         #: called with every cycle's output on the control thread (keep it cheap: no I/O)
         self.on_output: Callable[[ControlOutput], None] | None = None
-        self._bus_passive = False
-        self._error_frames_seen = 0  # link.error_frames already handed to the supervisor
+        #: cycles whose per-cycle records went to the logger, over every run (the log's close
+        #: record says it, so `sea-hil inspect` finds a topic with fewer records)
+        self.cycles_logged = 0
         self._stats: RunStats | None = None
+        self._timing_base = 0  # the supervisor's out-of-range cycles before this run
+
+    # ------------------------------------------------------------------ what callers read and set
+
+    @property
+    def controller(self) -> SafetyController:
+        """The safety controller (its limits: ``controller.filter``, ``controller.impedance``)."""
+        return self.cycle.controller
+
+    @property
+    def state(self) -> State:
+        """The supervisor's state."""
+        return self.supervisor.state
+
+    def use_policy(self, runner: PolicyRunner | None) -> None:
+        """The user's policy for the next run (None: the scenario's reference)."""
+        self.cycle.policy = runner
+
+    def prepare_next_run(self) -> None:
+        """After a run: SAFE -> BRINGUP (an explicit reset, the cause gone), a fresh controller, no policy."""
+        self.supervisor.reset(self._since_bringup(), cause_gone=True)
+        self.cycle.controller.reset()
+        self.cycle.policy = None
+
+    def torque_off_now(self) -> None:
+        """From the shell's thread: torque off at once (latched), whatever the control thread does."""
+        self.transport.disable_from_watchdog()
 
     # ------------------------------------------------------------------ bring-up
 
     def bring_up(self) -> None:
-        """Bring the rig up (:mod:`sea_hil.host.bringup`); BRINGUP -> RUNNING on success."""
-        self.link.t0 = self.clock.now()
-        self.nodes.start_bringup()
-        self.link.forget_duplicates()
+        """Bring the rig up (the transport's sequence); BRINGUP -> RUNNING on success."""
+        self.transport.begin_bringup()  # the supervisor's time base starts here
         self._event("INFO", self.supervisor.start_bringup(0.0).text)
         self._log_supervisor(True)
-        self.link.host_state = NodeState.PREOP
         # Process-wide real-time settings while the amplifier is still disabled: a full garbage
         # collection (~15-30 ms) between enabling and the first cycle is longer than the
         # amplifier's command timeout (20 ms), which would then fault before cycle 1.
         prepare = self._prepare_realtime if self.realtime is not None else None
         try:
-            BringUp(self.config, self.link, self.nodes, self.cycle, self.clock, self._event, prepare).run()
+            self.transport.bring_up(self.cycle, self._event, prepare)
         except BringupError as exc:  # the log ends with the supervisor SAFE and why
             self.supervisor.bringup_failed(self._since_bringup(), f"bring-up failed: {exc}")
             self._log_supervisor(True)
             raise
-        self.link.host_state = NodeState.OPERATIONAL
-        self.nodes.running = True  # from now on a heartbeat's BOOT, FAULT or new version ends the run
-        self._error_frames_seen = self.link.error_frames  # bring-up's error frames are not the run's
+        self.transport.running()
         self._event("INFO", self.supervisor.bringup_complete(self._since_bringup()).text)
         self._log_supervisor(True)
 
@@ -124,6 +140,8 @@ class Driver:
         deadline_frac = self.config.supervisor.feedback_deadline
         n_max = None if duration is None else max(1, round(duration / period))
         stats = self._stats = RunStats()
+        self._timing_base = self.supervisor.timing_out_total
+        transport = self.transport
         if self.realtime is not None:
             self._start_realtime()
         sup = self.supervisor
@@ -140,32 +158,37 @@ class Driver:
                     if decision.state is State.SAFE:
                         break
                 if n_max is not None and k >= n_max and sup.state is State.RUNNING:
-                    self._stop(Reason.END_OF_RUN, "end of run")
-                    break
+                    # a controlled stop: the next cycles unload the spring, then torque off
+                    decision = self._stop(Reason.END_OF_RUN, "end of run")
+                    if decision.state is State.SAFE:
+                        break
                 scheduled = t_start + k * period
                 self.clock.sleep_until(scheduled)
                 woke = self.clock.now()
-                exchange = self.link.exchange(scheduled + deadline_frac * period, since=scheduled)
+                exchange = transport.exchange(scheduled + deadline_frac * period, since=scheduled)
                 if hurry is not None and hurry.is_set():
                     # after the exchange: the shell disables the amplifier as it asks, so the
                     # status just read may already say DISABLED; that is this stop, not a fault
                     self._stop(Reason.USER_STOP, "stop requested twice: torque off at once", at_once=True)
                     break
+                stopping = decision.state is State.STOPPING  # the policy rests this cycle
                 t_compute = self.clock.perf()
                 output, decision = self.cycle.step(
-                    exchange.t_sync - t_start, exchange.t_sync - self.link.t0, exchange, self._health(),
+                    exchange.t_sync - t_start, exchange.t_sync - transport.t0, exchange, self._health(),
                     decision, overrun, latency)
-                self.link.send(self.cycle.command(decision, output, exchange.cycle))
+                transport.command(self.cycle.command(decision, output, exchange.cycle))
                 compute = self.clock.perf() - t_compute
                 t_sent = self.clock.now()
                 latency = self.clock.command_delay(exchange.t_sync, t_sent)
-                self.link.heartbeat()
+                transport.heartbeat()
                 if self.stall is not None:
                     self.stall.feed()
                 overrun = (t_sent - scheduled) > period
                 timing = CycleTiming(exchange.cycle, scheduled, woke - scheduled, exchange.arrival, compute,
                                      t_sent - scheduled, overrun, exchange.feedback is None)
                 stats.add(timing, output)
+                if stopping:
+                    stats.stop_cycles += 1
                 self.last_output = output
                 if self.on_output is not None:
                     self.on_output(output)
@@ -174,11 +197,12 @@ class Driver:
                     for topic in PER_CYCLE_TOPICS:
                         self.logger.log(topic, now_ns, output)
                     self.logger.log("/loop/timing", now_ns, timing)
+                    self.cycles_logged += 1
                     if decision.changed or woke - last_sup_log >= 1.0:
                         self._log_supervisor(decision.changed)
                         last_sup_log = woke
                 if woke - last_bus_check >= 1.0:
-                    self._check_bus_state()
+                    transport.check_bus()
                     last_bus_check = woke
                 if decision.notice:  # a limit violated with limit_action log: the run goes on
                     self._event("WARNING", decision.notice)
@@ -207,21 +231,17 @@ class Driver:
         if self.stall is not None:
             self.stall.stop()  # a watchdog of an earlier run() of this driver
         self.stall = StallWatchdog(self.config.supervisor.stall_timeout_periods * self.period,
-                                   self.link.disable_from_watchdog, self._on_stall)
+                                   self.transport.disable_from_watchdog, self._on_stall)
         self.stall.start()
         # Hold (zero current, enabled) so the amplifier's command watchdog restarts here: the
         # first cycle's command follows within ~1.5 periods, not bring-up + set-up + a period.
-        self.link.send(AmpCommand(current=0.0, enable=True, sync_echo=self.link.cycle))
+        self.transport.command(AmpCommand(current=0.0, enable=True, sync_echo=self.transport.cycle))
 
     def _health(self) -> Health:
-        node, age = self.nodes.oldest_heartbeat(since=self.link.t0)
-        error_frames = self.link.error_frames - self._error_frames_seen
-        self._error_frames_seen += error_frames
-        return Health(heartbeat_node=node, heartbeat_age=age,
-                      node_problem=self.nodes.problem, duplicate_node=self.link.duplicate,
-                      emergency=self.nodes.emergency, bus_error=self.link.bus_error,
-                      error_frames=error_frames, bus_passive=self._bus_passive,
-                      stalled=self.stall is not None and self.stall.tripped.is_set())
+        health = self.transport.health()
+        if self.stall is not None and self.stall.tripped.is_set():
+            return dataclasses.replace(health, stalled=True)
+        return health
 
     def _stop(self, reason: Reason, text: str, at_once: bool = False) -> Decision:
         """A stop requested by the host itself: the supervisor's decision, logged; torque off in the
@@ -233,7 +253,7 @@ class Driver:
             decision = self.supervisor.torque_off_now(t, text)
         self._log_supervisor(True)
         if not decision.torque_enabled:
-            self.link.disable()
+            self.transport.disable()
         if decision.changed:
             self._event("INFO" if reason in NORMAL_REASONS else "WARNING",
                         f"supervisor -> {decision.state.value}: {decision.reason.name}: {decision.text}")
@@ -248,18 +268,10 @@ class Driver:
         summary = stats.fill(RunSummary(
             final_state=sup.state.value, reason=sup.reason.name, reason_text=sup.text,
             stop_category=sup.stop_category, fault=sup.reason not in NORMAL_REASONS,
-            rejected_frames=dict(self.link.rejected_frames), realtime_report=list(self.realtime_report),
+            host_timing_out=sup.timing_out_total - self._timing_base,
+            rejected_frames=dict(self.transport.rejected_frames), realtime_report=list(self.realtime_report),
             transitions=[(t, s.value, r.name, txt) for t, s, r, txt in sup.transitions]))
         return summary
-
-    def _check_bus_state(self) -> None:
-        """Bus-off (ERROR) is a bus error, error-passive too (where the interface reports them):
-        the supervisor stops at category 0 on either."""
-        error, passive = self.link.bus_state_problem()
-        if error:
-            self.link.bus_error = error
-        elif passive and not self._bus_passive:
-            self._bus_passive = True
 
     def _observe_after_stop(self, t_next: float, hurry: threading.Event | None = None) -> None:
         """Keep the cycle going with torque off for ``post_stop_observation`` s (frames logged)."""
@@ -271,10 +283,10 @@ class Driver:
             scheduled = t_next + i * period
             self.clock.sleep_until(scheduled)
             deadline = scheduled + deadline_frac * period
-            self.link.exchange(deadline, since=scheduled)
-            self.link.receive_until(deadline)
-            self.link.disable()
-            self.link.heartbeat()
+            self.transport.exchange(deadline, since=scheduled)
+            self.transport.settle(deadline)
+            self.transport.disable()
+            self.transport.heartbeat()
             if self.stall is not None:
                 self.stall.feed()
 
@@ -289,11 +301,8 @@ class Driver:
     def shutdown(self) -> None:
         """Disable the amplifier for good (a control thread still running cannot re-enable it),
         stop the watchdog thread, undo the real-time settings. The caller closes the bus."""
-        self.link.latch_off()
         try:
-            self.link.disable()
-            self.link.host_state = NodeState.PREOP
-            self.link.heartbeat(force=True)
+            self.transport.shut_down()
         finally:
             if self.stall is not None:
                 self.stall.stop()
@@ -302,13 +311,13 @@ class Driver:
 
     def drain_pending(self) -> None:
         """Log the frames still queued on the bus (after shutdown: the log has every frame)."""
-        self.link.drain(timeout=DRAIN_QUIET if self.realtime is not None else 0.0)
+        self.transport.drain(DRAIN_QUIET if self.realtime is not None else 0.0)
 
     # ---------------------------------------------------------------------- logging
 
     def _since_bringup(self) -> float:
         """The supervisor's time base: s since bring-up started (its transitions are in it)."""
-        return self.clock.now() - self.link.t0
+        return self.clock.now() - self.transport.t0
 
     def _event(self, level: str, text: str) -> None:
         if self.logger is not None:

@@ -24,11 +24,11 @@ import contextlib
 import math
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import can
 
 from sea_hil.host.clock import Clock
+from sea_hil.host.transport import Exchange
 from sea_hil.log.contract import Logger
 from sea_hil.protocol.codec import Codec, Endpoint
 from sea_hil.protocol.frames import (
@@ -56,19 +56,6 @@ LATE_WAIT = 1e-4
 DUPLICATE_ECHOES = 2
 #: rejections that still prove a node sent the frame (its CRC was good)
 _SENT_BY_A_NODE = (RejectReason.REPEATED_COUNTER, RejectReason.WRONG_SEQUENCE)
-
-
-@dataclass(frozen=True, slots=True)
-class Exchange:
-    """What one Sync brought back: this cycle's feedback and status (None when missing)."""
-
-    cycle: int
-    t_sync: float  # clock time the Sync went out: the nodes sample on it (s)
-    feedback: EncoderFeedback | None
-    status: AmpStatus | None
-    arrival: float  # s from ``since`` to the feedback's arrival; NaN when it did not arrive
-    #: s from the Sync going out to its feedback's arrival (the round trip); NaN when missing
-    round_trip: float = math.nan
 
 
 class RigLink:

@@ -26,13 +26,14 @@ the log queue like the driver's.
 from __future__ import annotations
 
 import math
+import threading
 import time
 from array import array
 from collections.abc import Callable
 from typing import Any
 
 from sea_hil.config.model import Config, SafetyMode
-from sea_hil.control.command import End, Request, RigState, check_request, held
+from sea_hil.control.command import End, Request, RequestError, RigState, freeze_request, held
 from sea_hil.control.controller import ControlOutput, Estimate, SafetyController
 
 #: a policy: ``policy(state, t) -> Reference | Impedance | Torque | End | None``
@@ -55,7 +56,7 @@ class PolicyRunner:
         self._modulation = safety.modulation.value
         self._K_max = controller.impedance.K_max
         self._D_max = controller.impedance.D_max
-        self._tau_max = controller.torque_filter.tau_max
+        self._tau_max = controller.filter.tau_max
         modulated = safety.modulation is not SafetyMode.OFF
         self._energy_max = safety.energy_max if modulated else math.nan
         self._power_max = safety.power_max if modulated else math.nan
@@ -68,6 +69,13 @@ class PolicyRunner:
         self.first_error = ""
         self.ended = ""
         self.times = array("d")  # s per call (perf_counter)
+        #: the thread (get_ident) inside ``policy(state, t)`` right now, None between calls: the
+        #: API refuses run() and close() from inside the policy
+        self.calling: int | None = None
+
+    def inside(self) -> bool:
+        """True when called from inside ``policy(state, t)`` (on the control thread, during a call)."""
+        return self.calling is not None and self.calling == threading.get_ident()
 
     def state(self, t: float, cycle: int, est: Estimate, valid: bool, last: ControlOutput | None,
               supervisor: str) -> RigState:
@@ -94,16 +102,17 @@ class PolicyRunner:
         perf = self.perf
         problem = ""
         t0 = perf()
+        value: Request | End | None = None
+        self.calling = threading.get_ident()
         try:
-            value = self.policy(state, state.t)
-            elapsed = perf() - t0
-            bad = check_request(value)
-            if bad:
-                problem = f"policy {bad} (t = {state.t:.3f} s, cycle {state.cycle})"
+            value = freeze_request(self.policy(state, state.t))  # the user's object is not read again
+        except RequestError as exc:
+            problem = f"policy returned {exc} (t = {state.t:.3f} s, cycle {state.cycle})"
         except Exception as exc:  # the user's code: never past this point
-            elapsed = perf() - t0
-            value = None
-            problem = f"policy raised {exc!r} (t = {state.t:.3f} s, cycle {state.cycle})"
+            problem = f"policy raised {_describe_error(exc)} (t = {state.t:.3f} s, cycle {state.cycle})"
+        finally:
+            self.calling = None
+        elapsed = perf() - t0
         self.times.append(elapsed)
         if problem:
             self.errors += 1
@@ -125,3 +134,12 @@ class PolicyRunner:
             return self.last, False, "", self.ended
         self.last = held(value)
         return value, False, "", ""
+
+
+def _describe_error(exc: BaseException) -> str:
+    """``repr`` of a user's exception, or its type when even that fails (a hostile ``__repr__``)."""
+    try:
+        text = repr(exc)
+        return str.__str__(text) if isinstance(text, str) else type(exc).__name__
+    except Exception:
+        return type(exc).__name__

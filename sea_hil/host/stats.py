@@ -8,14 +8,14 @@ from __future__ import annotations
 
 from array import array
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
 from sea_hil.control.controller import ControlOutput
 
 
-@dataclass(frozen=True, slots=True)
-class CycleTiming:
+class CycleTiming(NamedTuple):
     """Timing of one cycle in s (the /loop/timing record): ``scheduled`` is clock time, the rest
     relative to it.
 
@@ -38,13 +38,18 @@ class CycleTiming:
 class RunSummary:
     """What a run did; returned by :meth:`sea_hil.host.driver.Driver.run`."""
 
+    #: control cycles run, the controlled stop's included
     cycles: int = 0
+    #: of them, cycles of the controlled stop at the end (STOPPING: no policy, the spring unloads)
+    stop_cycles: int = 0
     final_state: str = ""
     reason: str = ""
     reason_text: str = ""
     stop_category: int | None = None
     fault: bool = False
     overruns: int = 0
+    #: cycles whose sample-to-command latency left the range the stability check verified
+    host_timing_out: int = 0
     missed_feedback: int = 0
     rejected_frames: dict[str, int] = field(default_factory=dict)
     lateness: dict[str, float] = field(default_factory=dict)
@@ -68,6 +73,7 @@ class RunStats:
 
     def __init__(self) -> None:
         self.cycles = 0
+        self.stop_cycles = 0
         self.overruns = 0
         self.missed_feedback = 0
         self.lateness = array("d")
@@ -93,6 +99,7 @@ class RunStats:
     def fill(self, summary: RunSummary) -> RunSummary:
         """``summary`` with this run's counts, percentiles and peaks."""
         summary.cycles = self.cycles
+        summary.stop_cycles = self.stop_cycles
         summary.overruns = self.overruns
         summary.missed_feedback = self.missed_feedback
         summary.lateness = percentiles(self.lateness)

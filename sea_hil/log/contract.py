@@ -288,8 +288,8 @@ def to_jsonable(value: Any) -> Any:
         return value if math.isfinite(value) else None
     if isinstance(value, Mapping):
         return {str(k): to_jsonable(v) for k, v in value.items()}
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: to_jsonable(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if _is_record(value):
+        return {name: to_jsonable(getattr(value, name)) for name in _field_names(type(value))}
     if isinstance(value, bytes | bytearray | memoryview):
         return base64.b64encode(bytes(value)).decode("ascii")
     if isinstance(value, list | tuple | set | frozenset):
@@ -301,14 +301,27 @@ def to_jsonable(value: Any) -> Any:
     return str(value)
 
 
+def _is_record(value: Any) -> bool:
+    """A record instance: a dataclass or a named tuple (the per-cycle records are named tuples)."""
+    return (dataclasses.is_dataclass(value) and not isinstance(value, type)) or (
+        isinstance(value, tuple) and hasattr(type(value), "_fields"))
+
+
+def _field_names(kind: type) -> tuple[str, ...]:
+    """The fields of a record type, in order."""
+    fields = getattr(kind, "_fields", None)
+    return tuple(fields) if fields is not None else tuple(f.name for f in dataclasses.fields(kind))
+
+
 def project(spec: TopicSpec, record: Any) -> dict[str, Any]:
     """The JSON object written for ``record`` on a topic with ``spec`` (plain values)."""
     if isinstance(record, Mapping):
         return to_jsonable(record)
-    if dataclasses.is_dataclass(record) and not isinstance(record, type):
+    if _is_record(record):
         names, getter = _getter(spec, type(record))
         return to_jsonable(dict(zip(names, getter(record), strict=True)))
-    raise TypeError(f"record of type {type(record).__name__} is neither a dict nor a dataclass")
+    raise TypeError(f"record of type {type(record).__name__} is neither a dict, a dataclass nor a "
+                    "named tuple")
 
 
 #: values orjson writes as sea-hil means them (NaN and inf as null); anything else goes through
@@ -322,7 +335,7 @@ def _getter(spec: TopicSpec, kind: type) -> tuple[tuple[str, ...], Callable[[Any
     key = (spec.schema_name, kind)
     found = _GETTERS.get(key)
     if found is None:
-        have = [f.name for f in dataclasses.fields(kind)]
+        have = list(_field_names(kind))
         names = tuple(n for n in spec.fields if n in have) if spec.project and spec.fields else tuple(have)
         get = operator.attrgetter(*names) if names else (lambda r: ())
         getter = get if len(names) != 1 else (lambda r: (get(r),))
@@ -336,7 +349,7 @@ def record_json(spec: TopicSpec, record: Any) -> bytes:
     A dataclass of plain values (the per-cycle records) is serialised straight from its
     attributes by orjson, which writes NaN and inf as null as :func:`to_jsonable` does.
     """
-    if dataclasses.is_dataclass(record) and not isinstance(record, type):
+    if _is_record(record):
         names, getter = _getter(spec, type(record))
         values = getter(record)
         obj = dict(zip(names, values, strict=True))

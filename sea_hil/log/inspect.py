@@ -1,7 +1,8 @@
 """``sea-hil inspect LOG``: what is in a log, what happened, and is anything missing.
 
-Exit code 0 if the log is complete, 1 if it is not (truncated file, logger drops, unexplained
-alive-counter gaps, undecodable messages), 2 if the file cannot be read at all.
+Exit code 0 if the log is complete, 1 if it is not (truncated file, logger drops, records the
+writer could not write, a per-cycle topic with fewer records than the cycles the host ran,
+unexplained alive-counter gaps, undecodable messages), 2 if the file cannot be read at all.
 
 A gap in a frame ID's alive counter is *explained* when the log says why: a ``/log`` event at or
 before the gap (up to 1 s after it) that mentions a fault injection, a drop or lost frames
@@ -104,7 +105,13 @@ def analyse(path: Path | str, dbc_path: Path | str = DBC_PATH) -> Report:
         rep.logger = {"written": int(stats.get("written", "0")), "dropped": dropped,
                       "dropped_by_topic": dropped_by_topic}
         if dropped:
-            rep.fail(f"logger dropped {dropped} records (queue full): {json.dumps(dropped_by_topic)}")
+            rep.fail(f"logger dropped {dropped} records (queue full, or not sendable to the writer): "
+                     f"{json.dumps(dropped_by_topic)}")
+        unwritable = int(stats.get("unwritable", "0"))
+        if unwritable:
+            rep.fail(f"the writer could not write {unwritable} records: "
+                     f"{stats.get('unwritable_by_topic', '')}")
+        rep.logger["unwritable"] = unwritable
     total = sum(rep.topics.values())
     if stats is not None and log.complete and rep.logger["written"] != total:
         rep.fail(f"logger says it wrote {rep.logger['written']} messages, file holds {total}")
@@ -149,8 +156,15 @@ def analyse(path: Path | str, dbc_path: Path | str = DBC_PATH) -> Report:
     timing = log.messages("/loop/timing")
     rep.missed_feedback = sum(1 for r in timing if r.get("missed_feedback"))
     rep.overruns = sum(1 for r in timing if r.get("overrun"))
-    counts = {t: rep.topics[t] for t in PER_CYCLE_TOPICS if t in rep.topics}
-    if len(set(counts.values())) > 1:
+    counts = {t: rep.topics.get(t, 0) for t in PER_CYCLE_TOPICS}
+    cycles = int(stats["cycles"]) if stats is not None and stats.get("cycles", "").isdigit() else None
+    if cycles is not None:
+        rep.logger["cycles"] = cycles
+        short = {t: n for t, n in counts.items() if n < cycles}
+        if short:
+            rep.fail(f"the host ran {cycles} cycles, but per-cycle topics hold fewer records: "
+                     + ", ".join(f"{t} {n}" for t, n in short.items()))
+    elif len(set(counts.values())) > 1:
         rep.notes.append(f"per-cycle topics differ in count: {counts}")
 
     # -- supervisor transitions

@@ -49,6 +49,11 @@ class Transition:
     ends_stop: bool = False  # SAFE after STOPPING: the end of a category 1 stop (torque off)
 
     @property
+    def is_normal_end(self) -> bool:
+        """Part of the run's normal end (its controlled unloading, then torque off)."""
+        return self.reason in END_REASONS
+
+    @property
     def is_stop(self) -> bool:
         """The start of a stop: into STOPPING or SAFE for any reason but the end of the run."""
         return self.state in STOP_STATES and self.reason not in END_REASONS and not self.ends_stop
@@ -120,7 +125,9 @@ def transitions(log: Log, t0: int) -> list[Transition]:
     last = None
     for r in log.messages("/safety/supervisor"):
         if r.get("state") != last:
-            ends = last == "STOPPING" and r.get("state") == "SAFE"
+            # the end of a stop's controlled phase (a normal end's unloading is no stop to mark)
+            ends = (last == "STOPPING" and r.get("state") == "SAFE"
+                    and str(r.get("reason") or "") not in END_REASONS)
             last = r.get("state")
             cat = r.get("stop_category")
             out.append(Transition((r[LOG_TIME] - t0) / 1e9, str(last), str(r.get("reason") or ""),

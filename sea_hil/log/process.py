@@ -43,10 +43,10 @@ from typing import IO, Any
 import can
 
 from sea_hil.errors import LogError
-from sea_hil.log.contract import RX_TOPIC, TX_TOPIC
-from sea_hil.log.writer import FRAME, FrameData, LogSettings, QueueFront, RecordWriter
+from sea_hil.log.contract import LOG_TOPIC, RX_TOPIC, TX_TOPIC
+from sea_hil.log.writer import EVENT, FRAME, FrameData, LogSettings, QueueFront, RecordWriter
 
-_STOP = -1  # item kind: (STOP, drops by topic) ends the child
+_STOP = -1  # item kind: (STOP, drops by topic, extra stats) ends the child
 _NICENESS = 10  # lower scheduling priority of the writer process
 _HEADER = struct.Struct("<I")  # length prefix of every pickled message on the pipes
 BATCH = 4096  # items per batch at most
@@ -64,10 +64,17 @@ def _widen_pipe(stream: IO[bytes]) -> None:
         fcntl.fcntl(stream.fileno(), fcntl.F_SETPIPE_SZ, PIPE_SIZE)
 
 
-def _send(stream: IO[bytes], obj: Any) -> None:
-    data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+def _pack(obj: Any) -> bytes:
+    return pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+
+
+def _write(stream: IO[bytes], data: bytes) -> None:
     stream.write(_HEADER.pack(len(data)) + data)
     stream.flush()
+
+
+def _send(stream: IO[bytes], obj: Any) -> None:
+    _write(stream, _pack(obj))
 
 
 def _recv(stream: IO[bytes]) -> Any:
@@ -107,6 +114,7 @@ def child_main() -> int:
                 for item in batch[:-1]:
                     writer.handle(item)
                 writer.add_drops(batch[-1][1])
+                writer.extra_stats.update(batch[-1][2])
                 break
             for item in batch:
                 writer.handle(item)
@@ -145,6 +153,7 @@ class ProcessMcapLogger(QueueFront):
         self._ship_at: int | None = None  # lockstep: log time (ns) by which the queue is shipped
         self._drop_lock = threading.Lock()
         self._drops: dict[str, int] = {}
+        self._unpicklable: set[str] = set()  # topics with a record that did not pickle
         self._ship_stop = threading.Event()
         self._shipper: threading.Thread | None = None
         self._ship_error: BaseException | None = None
@@ -235,10 +244,37 @@ class ProcessMcapLogger(QueueFront):
         try:
             while queue:
                 n = min(len(queue), BATCH)
-                _send(stream, [queue.popleft() for _ in range(n)])
+                batch = [queue.popleft() for _ in range(n)]
+                try:
+                    data = _pack(batch)
+                except Exception:  # an item the child could not rebuild: ship the others
+                    data = _pack(self._picklable(batch))
+                _write(stream, data)
         except BaseException as exc:  # the child went away: stop shipping, report at close
             self._ship_error = exc
             queue.clear()
+
+    def _picklable(self, batch: list[tuple[Any, ...]]) -> list[tuple[Any, ...]]:
+        """``batch`` without the items that do not pickle (counted as dropped on their topic, and
+        said on /log once per topic): one bad record never costs the others or the writer."""
+        kept: list[tuple[Any, ...]] = []
+        for item in batch:
+            try:
+                pickle.dumps(item, protocol=pickle.HIGHEST_PROTOCOL)
+            except Exception as exc:
+                topic = item[1]
+                with self._drop_lock:
+                    first = topic not in self._unpicklable
+                    self._unpicklable.add(topic)
+                    self.dropped += 1
+                    self._drops[topic] = self._drops.get(topic, 0) + 1
+                if first:
+                    kept.append((EVENT, LOG_TOPIC, item[2], "ERROR",
+                                 f"record on {topic} not logged: it cannot be sent to the writer process "
+                                 f"({type(exc).__name__}: {str(exc)[:120]})", "sea-hil.log"))
+                continue
+            kept.append(item)
+        return kept
 
     def _ship(self) -> None:
         """Shipper thread (real time): every ``ship_interval``, send what is queued."""
@@ -262,9 +298,10 @@ class ProcessMcapLogger(QueueFront):
             with contextlib.suppress(Exception):
                 self._process.wait(timeout=5.0)
 
-    def close(self, timeout: float = 60.0) -> Path | None:
+    def close(self, timeout: float = 60.0, stats: dict[str, str] | None = None) -> Path | None:
         """Ship what is queued and the drop counts; the child drains, finishes and renames the file.
 
+        ``stats``: more entries for the log's ``sea-hil.log_stats`` record (e.g. the cycles run).
         Returns the log's path (None without a file); :class:`LogError` if the writer failed.
         """
         if self._closed:
@@ -279,7 +316,7 @@ class ProcessMcapLogger(QueueFront):
         error = repr(self._ship_error) if self._ship_error is not None else ""
         final: Path | None = None
         with contextlib.suppress(OSError):
-            _send(self._process.stdin, [(_STOP, drops)])
+            _send(self._process.stdin, [(_STOP, drops, dict(stats or {}))])
         answer = self._answer(timeout)
         if answer is None:
             error = error or f"the writer process gave no answer within {timeout:g} s"

@@ -4,13 +4,18 @@
 :class:`~sea_hil.log.contract.TopicSpec` (one scalar JSON type per field, as every sea-hil
 schema; float fields may be null when not finite) and a getter that makes a record's plain dict
 (what the writer process receives: a class defined in a user's ``__main__`` could not be
-unpickled there).  Names and fields are checked against the Foxglove viewer's message-path and
-schema rules (:mod:`sea_hil.log.viewer_rules`), so a panel can plot ``/user/<name>.<field>``.
+unpickled there).  Every value is made plain when it is logged (``float``, ``int``, ``bool``,
+``str`` of the built-in types, read once: a ``numpy.float64``, a ``float`` subclass or a
+``StrEnum`` is logged as its value), and a value of the wrong kind is a :class:`TypeError` in the
+user's call, naming the topic and the field, never a record the writer cannot write.  Names and
+fields are checked against the Foxglove viewer's message-path and schema rules
+(:mod:`sea_hil.log.viewer_rules`), so a panel can plot ``/user/<name>.<field>``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import numbers
 import operator
 import re
 import typing
@@ -36,10 +41,34 @@ class UserTopic:
     spec: TopicSpec
     names: tuple[str, ...]
     getter: Callable[[Any], tuple[Any, ...]]
+    kinds: tuple[str, ...] = ()  # JSON type per field, in the order of ``names``
 
     def values(self, record: Any) -> dict[str, Any]:
-        """The record's fields as a plain dict (field name -> value)."""
-        return dict(zip(self.names, self.getter(record), strict=True))
+        """The record's fields as a plain dict (field name -> plain value); TypeError naming the
+        field when a value is not of its field's kind."""
+        out: dict[str, Any] = {}
+        for name, kind, value in zip(self.names, self.kinds, self.getter(record), strict=True):
+            out[name] = _plain(value, kind, f"{self.topic}.{name}")
+        return out
+
+
+def _plain(value: Any, kind: str, where: str) -> float | int | bool | str:
+    """``value`` as the built-in type of JSON ``kind`` (number, integer, boolean, string)."""
+    try:
+        if kind == "number" and isinstance(value, int | float) and not isinstance(value, bool):
+            return float.__float__(value) if isinstance(value, float) else float(int.__int__(value))
+        if kind == "number" and isinstance(value, numbers.Real) and not isinstance(value, bool):
+            return float.__float__(float(value))
+        if kind == "integer" and isinstance(value, numbers.Integral) and not isinstance(value, bool):
+            return int.__int__(value) if isinstance(value, int) else int(value)
+        if kind == "boolean" and isinstance(value, bool | numbers.Integral) and value in (0, 1):
+            return bool(int(value))
+        if kind == "string" and isinstance(value, str):
+            return str.__str__(value)
+    except Exception as exc:
+        raise TypeError(
+            f"{where}: {type(value).__name__} value does not convert to a {kind} ({exc!r:.80})") from None
+    raise TypeError(f"{where}: a {kind} field got a {type(value).__module__}.{type(value).__qualname__}")
 
 
 def user_topic(name: str, kind: type) -> UserTopic:
@@ -80,4 +109,5 @@ def user_topic(name: str, kind: type) -> UserTopic:
     names = tuple(props)
     get = operator.attrgetter(*names)
     getter: Callable[[Any], tuple[Any, ...]] = get if len(names) > 1 else (lambda r: (get(r),))
-    return UserTopic(topic, kind, TopicSpec(schema_name, schema, project=False), names, getter)
+    return UserTopic(topic, kind, TopicSpec(schema_name, schema, project=False), names, getter,
+                     tuple(props[n]["type"] for n in names))

@@ -267,6 +267,11 @@ class RecordWriter:
         self.flushed = 0  #: messages on disk (flushed + fsynced) as of the last flush
         self.dropped = 0
         self.dropped_by_topic: dict[str, int] = {}
+        #: records that reached the writer but could not be written (counted per topic; inspect
+        #: reports the log INCOMPLETE)
+        self.unwritable_by_topic: dict[str, int] = {}
+        #: more entries for the close record (sea-hil.log_stats), e.g. the cycles the host ran
+        self.extra_stats: dict[str, str] = {}
         self.last_time = 0
         self._reported_drops = 0
         self._file: _McapFile | None = None
@@ -308,8 +313,11 @@ class RecordWriter:
         self.report_drops()
         if self._file is not None:
             self._file.finish({
+                **{str(k): str(v) for k, v in self.extra_stats.items()},
                 "written": str(self.written), "dropped": str(self.dropped),
                 "dropped_by_topic": json.dumps(self.dropped_by_topic, sort_keys=True),
+                "unwritable": str(sum(self.unwritable_by_topic.values())),
+                "unwritable_by_topic": json.dumps(self.unwritable_by_topic, sort_keys=True),
                 "queue_size": str(self.settings.queue_size),
                 "closed_utc": _utc(max(self.last_time, self.start_time_ns) if self.reproducible
                                    else time.time_ns())})
@@ -329,10 +337,11 @@ class RecordWriter:
     # -- items
 
     def handle(self, item: tuple[Any, ...]) -> None:
-        """Write one log item; a bad record is reported on /log once per topic, never raises."""
+        """Write one log item; a bad record is counted, reported on /log once per topic, never raises."""
         try:
             self._handle(item)
         except Exception as exc:  # a bad record must not stop the log
+            self.unwritable_by_topic[item[1]] = self.unwritable_by_topic.get(item[1], 0) + 1
             if item[1] not in self._bad_topics:
                 self._bad_topics.add(item[1])
                 self.event(item[2], "ERROR", f"record on {item[1]} not logged: {exc!r}", "sea-hil.log")
@@ -547,9 +556,10 @@ class McapLogger(QueueFront):
         self._thread = threading.Thread(target=self._run, name=f"mcap-writer:{name}", daemon=True)
         self._thread.start()
 
-    def close(self) -> Path | None:
+    def close(self, stats: dict[str, str] | None = None) -> Path | None:
         """Drain the queue, finish the file, rename ``.part`` -> ``.mcap``; idempotent.
 
+        ``stats``: more entries for the log's ``sea-hil.log_stats`` record (e.g. the cycles run).
         Returns the log's path (None without a file); :class:`LogError` if the writer failed.
         """
         if self._closed:
@@ -557,6 +567,7 @@ class McapLogger(QueueFront):
         if self._thread is None:
             self.start()
         assert self._thread is not None
+        self._writer.extra_stats.update(stats or {})
         self._stop.set()
         self._thread.join()
         self._closed = True

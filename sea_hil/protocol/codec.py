@@ -8,6 +8,7 @@ naming the reason.  :class:`Endpoint` adds one node's alive counters on both sid
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -113,6 +114,18 @@ class Codec:
         ms = self._by_name[HEARTBEAT_NAMES[node]].cycle_time
         assert ms, "checked at construction"
         return ms / 1000.0
+
+    def quantizer(self, message: str, signal: str) -> Callable[[float], float]:
+        """``f(value)``: what a receiver decodes when ``value`` is sent in ``message.signal`` (the
+        DBC's scaling, raw = round((value - offset) / scale), then back), without a frame."""
+        conv = self._by_name[message].get_signal_by_name(signal).conversion
+        inner = getattr(conv, "_conversion", conv)
+        scale, offset = float(inner.scale), float(inner.offset)
+
+        def quantize(value: float) -> float:
+            return round((value - offset) / scale) * scale + offset
+
+        return quantize
 
     def signal_bits(self, message: str, signal: str) -> int:
         """Bit length of a signal (e.g. the encoder counter width)."""

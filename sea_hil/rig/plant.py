@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -52,8 +52,7 @@ class PlantState:
     current: float = 0.0
 
 
-@dataclass(frozen=True, slots=True)
-class Truth:
+class Truth(NamedTuple):
     """Ground truth of one instant, SI: s, rad, rad/s, Nm, W."""
 
     t: float
@@ -77,6 +76,7 @@ class ExternalTorque(Protocol):
 class NoExternal:
     """No environment: tau_ext = 0."""
 
+    empty = True  # the plant need not ask
     def torque(self, t: float, q: float, q_dot: float) -> float:
         return 0.0
 
@@ -173,11 +173,14 @@ class Plant:
         (g00, g01, g02), (g10, g11, g12), (g20, g21, g22), (g30, g31, g32), (g40, g41, g42) = gam
         u0, u1, u2, u3, u4 = g00 * u, g10 * u, g20 * u, g30 * u, g40 * u  # the command's share
         vc, fm, fl = self.coulomb_velocity, self.motor_coulomb, self.load_coulomb
-        tanh, torque, held_current = math.tanh, external.torque, self.lag <= 0.0
+        tanh, held_current = math.tanh, self.lag <= 0.0
+        torque = None if getattr(external, "empty", False) else external.torque
         x0, x1, x2, x3, x4 = x
         for j in range(n):
             tm = -fm * tanh(x1 / vc)
-            tl = -fl * tanh(x3 / vc) + torque(t + j * h, x2, x3)
+            tl = -fl * tanh(x3 / vc)
+            if torque is not None:
+                tl += torque(t + j * h, x2, x3)
             x0, x1, x2, x3, x4 = (
                 p00 * x0 + p01 * x1 + p02 * x2 + p03 * x3 + p04 * x4 + u0 + g01 * tm + g02 * tl,
                 p10 * x0 + p11 * x1 + p12 * x2 + p13 * x3 + p14 * x4 + u1 + g11 * tm + g12 * tl,

@@ -105,8 +105,14 @@ class VirtualRig:
                  clock: Callable[[], float] | None = None,
                  on_truth: Callable[[Truth], None] | None = None,
                  on_event: Callable[[float, str, str], None] | None = None,
-                 codec: Codec | None = None) -> None:
+                 codec: Codec | None = None, command_delay: float = 0.0) -> None:
         rig = config.rig
+        if not 0.0 <= command_delay < rig.period:
+            raise ValueError(f"command_delay {command_delay!r} s: allowed [0, {rig.period}) s")
+        #: lockstep: s after a sample at which its command takes effect (the previous one acts until
+        #: then), as on a real bus; 0 = at once
+        self.command_delay = command_delay
+        self._held_drive = 0.0  # A, the drive before the latest command (command_delay)
         self.world = World(scenario.config, scenario.source)
         self.world.check(rig)
         self.bus = bus
@@ -296,6 +302,7 @@ class VirtualRig:
         self._armed = False
         self.t = 0.0
         self.state = self.world.initial_state(self.config.rig)
+        self._held_drive = 0.0
         self._rt_plant_clock = self.clock()
         self.scenario_running = True
         self._event("info", f"scenario {self.scenario.name!r} " + (
@@ -304,9 +311,10 @@ class VirtualRig:
     def _advance_period(self) -> None:
         if not self.scenario_running:
             return
-        amp = self.amplifier
-        self.state = self._active_plant().step(self.state, self._drive_current(), self.world, self.t,
-                                               amp.current_limit)
+        drive = self._drive_current()
+        self.state = advance_period(self._active_plant(), self.state, self._held_drive, drive, self.world,
+                                    self.t, self.dt, self.command_delay, self.amplifier.current_limit)
+        self._held_drive = drive
         self.t += self.dt
 
     def _advance_realtime(self, now: float) -> None:
@@ -468,6 +476,16 @@ class VirtualRig:
         if self.injector.first_active(FaultKind.BABBLE) is not None:
             due = min(due, BABBLE_IDLE)
         return min(MAX_IDLE, max(0.0, due + IDLE_SLACK))
+
+
+def advance_period(plant: Plant, state: PlantState, before: float, drive: float, world: World, t: float,
+                   period: float, delay: float, current_limit: float) -> PlantState:
+    """One lockstep period from plant time ``t`` (s): the current ``before`` (A) for ``delay`` s, the
+    latest command's ``drive`` (A) for the rest (``delay`` 0: the whole period at ``drive``)."""
+    if delay <= 0.0 or before == drive:
+        return plant.step(state, drive, world, t, current_limit)
+    state = plant.advance(state, before, world, t, delay, current_limit)
+    return plant.advance(state, drive, world, t + delay, period - delay, current_limit)
 
 
 def configure_ranges(codec: Codec) -> ConfigureRanges:

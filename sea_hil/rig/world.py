@@ -31,6 +31,8 @@ class World:
                             for w in config.walls)
         self._pulses = tuple((p.start, p.duration, p.torque, p.shape is PulseShape.HALF_SINE)
                              for p in config.pulses)
+        #: no hand, wall or pulse: the plant need not ask for the external torque
+        self.empty = not (self._grabs or self._walls or self._pulses)
 
     def check(self, rig: RigConfig) -> None:
         """Refuse contacts stiffer than the plant's sub-step integrates stably (ConfigError)."""

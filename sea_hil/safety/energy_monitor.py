@@ -183,8 +183,12 @@ class EnergyMonitor:
         size = self._n + 1
         return self._ring_verr[(self._head - 1) % size] + self._ring_verr[(self._head - count) % size]
 
+    def tolerance(self) -> float:
+        """J: the balance the classifier allows over the current window (beyond it: ACTIVE)."""
+        return self.tol + self.rel_tol * self._exchanged + self._err + self._storage_error()
+
     def _classify(self) -> str:
-        tol = self.tol + self.rel_tol * self._exchanged + self._err + self._storage_error()
+        tol = self.tolerance()
         b = self.balance()
         if b > tol and 4 * self._count >= self._n:  # judge only on a quarter window or more
             return ACTIVE

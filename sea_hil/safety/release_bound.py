@@ -50,6 +50,7 @@ derives it.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import TypeVar
@@ -117,21 +118,29 @@ class ReleaseBound:
 
 
 class _Trajectory:
-    """Hold ``tau0`` on [0, d], then command ``-torque_max``: tau, tau_dot, q_dot in closed form."""
+    """Hold ``tau0`` on [0, d], then command ``-torque_max``: tau, tau_dot, q_dot in closed form.
 
-    def __init__(self, model: ReleaseModel, tau0: float, delay: float) -> None:
+    ``start`` (tau, tau_dot, q_dot, applied motor torque at t = d) replaces the held release's state
+    at the end of the delay (:func:`push_peak`: a spring that kept pushing a moving load)."""
+
+    def __init__(self, model: ReleaseModel, tau0: float, delay: float,
+                 start: tuple[float, float, float, float] | None = None) -> None:
         M, T = model.load_inertia, model.current_lag
         w = model.omega
         alpha = M / (M + model.motor_inertia)
         self.w, self.alpha, self.beta, self.M, self.T = w, alpha, 1.0 - alpha, M, T
         self.tau0, self.d, self.tm = tau0, delay, model.torque_max
         # state at t = d, from the free phase
-        self.tau_d, self.taud_d, self.qd_d = (float(v) for v in self.free(delay))
-        # bang-bang phase, s = t - d: a(s) = -tm + (tau0 + tm) exp(-s/T);
+        if start is None:
+            self.tau_d, self.taud_d, self.qd_d = (float(v) for v in self.free(delay))
+            a_d = tau0
+        else:
+            self.tau_d, self.taud_d, self.qd_d, a_d = start
+        # bang-bang phase, s = t - d: a(s) = -tm + (a_d + tm) exp(-s/T);
         # tau(s) = -alpha tm + A exp(-s/T) + C cos(ws) + D sin(ws)
         wt2 = (w * T) ** 2
-        self.A = alpha * (tau0 + self.tm) * wt2 / (1.0 + wt2)
-        a_over_t = alpha * (tau0 + self.tm) * w * w * T / (1.0 + wt2)  # A / T, finite at T = 0
+        self.A = alpha * (a_d + self.tm) * wt2 / (1.0 + wt2)
+        a_over_t = alpha * (a_d + self.tm) * w * w * T / (1.0 + wt2)  # A / T, finite at T = 0
         self.C = self.tau_d + alpha * self.tm - self.A
         self.D = (self.taud_d + a_over_t) / w
         self.a_over_t = a_over_t
@@ -274,6 +283,7 @@ def release_bound(model: ReleaseModel, hold_torque: float, delay: float) -> Rele
                         energy_to_load=0.5 * model.load_inertia * q_dot_null * q_dot_null, proven=proven)
 
 
+@functools.lru_cache(maxsize=1024)
 def largest_feasible_hold(model: ReleaseModel, power_max: float, delay: float) -> float:
     """The largest hold torque (Nm) whose :func:`release_bound` peak is ``<= power_max`` (W).
 
@@ -290,3 +300,107 @@ def largest_feasible_hold(model: ReleaseModel, power_max: float, delay: float) -
         return top
     return float(brentq(lambda h: release_bound(model, h, delay).peak_power - power_max, 0.0, top,
                         xtol=1e-12, rtol=1e-12))
+
+
+#: samples per natural period of the two-mass spring when the torque-off peak is searched
+_TORQUE_OFF_SAMPLES = 96
+
+
+def torque_off_power(model: ReleaseModel, tau: float, q_dot: float, theta_dot: float, tau_m: float,
+                     t: Array) -> Array:
+    """``P_act = tau q_dot`` (W) at times ``t`` (s) after the amplifier is disabled (category 0).
+
+    From the state ``tau`` (Nm, spring torque), ``q_dot``, ``theta_dot`` (rad/s) and the motor
+    torque ``tau_m`` (Nm at the flywheel) acting at that moment, the applied torque decays through
+    the current lag, ``a = tau_m exp(-t / T)`` (at once without a lag), and the two-mass spring of
+    eqs. (3)-(4) runs free, frictionless, with no external torque: ``tau_dd + w^2 tau = (k / B) a``,
+    ``M q_dd = tau``.  Closed form (cos, sin, exp).
+    """
+    k, B, M, T = model.stiffness, model.motor_inertia, model.load_inertia, model.current_lag
+    w = model.omega
+    rate0 = k * (theta_dot - q_dot)  # tau_dot at t = 0
+    if T > 0.0:
+        C = k / B * tau_m / (w * w + 1.0 / (T * T))  # particular solution C exp(-t / T)
+        decay = np.exp(-t / T) if isinstance(t, np.ndarray) else math.exp(-t / T)
+        lag_integral = C * T * (1.0 - decay)
+    else:
+        C, decay, lag_integral = 0.0, 0.0, 0.0
+    A = tau - C
+    S = (rate0 + (C / T if T > 0.0 else 0.0)) / w
+    wt = w * t
+    cos, sin = (np.cos(wt), np.sin(wt)) if isinstance(t, np.ndarray) else (math.cos(wt), math.sin(wt))
+    spring = A * cos + S * sin + C * decay
+    load_speed = q_dot + (lag_integral + A / w * sin + S / w * (1.0 - cos)) / M
+    return spring * load_speed
+
+
+def torque_off_peak(model: ReleaseModel, tau: float, q_dot: float, theta_dot: float, tau_m: float) -> float:
+    """The largest ``P_act`` (W) a category-0 stop (torque off at once) releases from this state.
+
+    :func:`torque_off_power` over one natural period after the current has decayed (the free
+    motion is then periodic: its peak repeats), sampled at :data:`_TORQUE_OFF_SAMPLES` points per
+    period; friction, left out, only lowers it.  Cheap enough for every cycle of a controlled stop
+    (plain floats, no array).
+    """
+    period = 2.0 * math.pi / model.omega
+    span = period + 5.0 * model.current_lag
+    n = max(_TORQUE_OFF_SAMPLES, math.ceil(_TORQUE_OFF_SAMPLES * span / period))
+    peak = 0.0
+    for i in range(n + 1):
+        p = torque_off_power(model, tau, q_dot, theta_dot, tau_m, span * i / n)
+        if p > peak:
+            peak = p
+    return peak
+
+
+def torque_off_within(model: ReleaseModel, tau: float, q_dot: float, theta_dot: float, tau_m: float,
+                      power: float) -> bool:
+    """Whether a torque-off from this state releases at most ``power`` (W): :func:`torque_off_peak`,
+    decided first by a closed-form upper bound (the spring's and the load speed's amplitudes) and
+    the power right now, so the sampled search runs only near the limit."""
+    k, B, M, T = model.stiffness, model.motor_inertia, model.load_inertia, model.current_lag
+    w = model.omega
+    if tau * q_dot > power:
+        return False
+    C = k / B * tau_m / (w * w + 1.0 / (T * T)) if T > 0.0 else 0.0
+    A = tau - C
+    S = (k * (theta_dot - q_dot) + (C / T if T > 0.0 else 0.0)) / w
+    amplitude = math.hypot(A, S)
+    spring_max = amplitude + abs(C)
+    speed_max = abs(q_dot) + (abs(C) * T + 2.0 * amplitude / w) / M
+    if spring_max * speed_max <= power:
+        return True
+    return torque_off_peak(model, tau, q_dot, theta_dot, tau_m) <= power
+
+
+def push_peak(model: ReleaseModel, tau0: float, speed: float, delay: float) -> float:
+    """The least peak of ``P_act`` (W) with which any control can end a push (pure, closed form).
+
+    A spring torque ``tau0 > 0`` (Nm) pushes a free load moving at ``speed >= 0`` (rad/s) the same
+    way, and keeps pushing for the reaction ``delay`` (s: the controller holds tau0, so the load
+    gains ``tau0 d / M``), after which full braking (``-torque_max`` through the current lag) nulls
+    the spring as fast as the motor can: the peak of ``tau q_dot`` until the null, sampled finely.
+    The comparison argument of :func:`release_bound` makes it a bound on any control from ``d`` on.
+    """
+    tau0, v = abs(tau0), abs(speed)
+    if tau0 == 0.0:
+        return 0.0
+    M, B = model.load_inertia, model.motor_inertia
+    start = (tau0, 0.0, v + tau0 * delay / M, tau0 * (1.0 + B / M))
+    traj = _Trajectory(model, tau0, delay, start)
+    horizon = 2.0 * math.pi / traj.w + 40.0 * model.current_lag
+    s = np.linspace(0.0, horizon, 4 * _GRID)
+    tau, _, q_dot = traj.braked(s)
+    null = np.flatnonzero(tau <= 0.0)
+    end = int(null[0]) if null.size else len(s)
+    return float(max(start[0] * start[2], float(np.max(tau[:end] * q_dot[:end])) if end else 0.0))
+
+
+def push_horizon(model: ReleaseModel, tau0: float, delay: float) -> float:
+    """s such that ``tau0 (v + tau0 H / M)`` is :func:`push_peak` from rest (v = 0): the horizon of the
+    energy filter's power rule that makes it the physical bound at the hold ``tau0`` (longer than
+    ``delay`` by what the spring takes to be nulled).  It shrinks as the load moves faster and the
+    spring torque is smaller, so the hold cap's value covers every push below it."""
+    if tau0 <= 0.0:
+        return delay
+    return push_peak(model, tau0, 0.0, delay) * model.load_inertia / (tau0 * tau0)

@@ -5,6 +5,11 @@ States (IEC 60204-1 stop categories)::
     INIT -> BRINGUP -> RUNNING -> STOPPING (category 1: K = 0, damping only) -> SAFE
                           \\______________ category 0: torque off at once ______/
 
+Every normal end (the duration, a policy's End) is a controlled stop, as category 1: the spring is
+unloaded within P_max before torque off.  A controlled stop is complete when the controller says
+the load is at rest and a torque-off would release little (``Observation.unloaded``), at the
+latest after ``category1_duration``.
+
 SAFE is latched with the reason that caused it; :meth:`Supervisor.reset` leaves it
 only on an explicit request and only when the cause is gone.  Every transition
 carries a :class:`Reason` code and a text.
@@ -18,7 +23,7 @@ from __future__ import annotations
 
 import collections
 import enum
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from sea_hil.config.model import Config, LimitAction, SafetyMode
 from sea_hil.protocol.units import EncoderScale
@@ -60,6 +65,7 @@ class Reason(enum.IntEnum):
     BUS_ERROR = 50
     STALL = 51
     LOOP_OVERRUN = 60
+    HOST_TIMING = 61
     ENERGY_LIMIT = 70
     POWER_LIMIT = 71
     ACTIVE_BEHAVIOUR = 72
@@ -70,9 +76,10 @@ class Reason(enum.IntEnum):
 NORMAL_REASONS = frozenset({Reason.END_OF_RUN, Reason.USER_STOP})
 
 #: Stop category each stop reason leads to (0: torque off at once; 1: controlled stop).  The end
-#: of a run is not a stop (torque off, no category); an operator stop (USER_STOP) takes
-#: ``supervisor.user_stop_category``.
+#: of a run is a controlled stop (the spring unloaded within P_max, then torque off); an operator
+#: stop (USER_STOP) takes ``supervisor.user_stop_category``.
 STOP_CATEGORY: dict[Reason, int] = {
+    Reason.END_OF_RUN: 1,
     Reason.FEEDBACK_LOST: 0,
     Reason.ENCODER_ERROR: 0,
     Reason.IMPLAUSIBLE_ENCODER_STEP: 0,
@@ -88,16 +95,16 @@ STOP_CATEGORY: dict[Reason, int] = {
     Reason.BUS_ERROR: 0,
     Reason.STALL: 0,
     Reason.EXCEPTION: 0,
-    Reason.USER_STOP: 0,
+    Reason.USER_STOP: 1,
     Reason.LOOP_OVERRUN: 1,
+    Reason.HOST_TIMING: 1,
     Reason.ENERGY_LIMIT: 1,
     Reason.POWER_LIMIT: 1,
     Reason.ACTIVE_BEHAVIOUR: 1,
 }
 
 
-@dataclass(frozen=True, slots=True)
-class Observation:
+class Observation(NamedTuple):
     """What the driver saw in one cycle (SI units, host time t in s).
 
     ``feedback_ok`` is True only for a valid, fresh EncoderFeedback of this cycle
@@ -139,10 +146,18 @@ class Observation:
     power_excess: float = 0.0  # J above P_max over the power check's window
     active: bool = False
     stalled: bool = False
+    load_energy: float = 0.0  # J in the load and the spring (measured)
+    guarded: bool = False  # a policy's requests pass the energy filter: its load-energy bound is checked
+    unloaded: bool = False  # controlled stop: load at rest, a torque-off would release little
+    latency: float = 0.0  # s after its sample at which the previous cycle's command took effect
+    interval: float = 0.0  # s since the previous sample (0: none yet)
+    amp_detail: str = ""  # what the AmpStatus said when it was not ENABLED (state, faults, current)
+    encoder_detail: str = ""  # which encoder the board flagged
+    balance: float = 0.0  # J, the passivity monitor's E_act - E_con over its window ...
+    balance_tolerance: float = 0.0  # J, ... and what it allows (ACTIVE_BEHAVIOUR above it)
 
 
-@dataclass(frozen=True, slots=True)
-class Decision:
+class Decision(NamedTuple):
     """The supervisor's answer for a cycle."""
 
     state: State
@@ -166,6 +181,11 @@ class Supervisor:
         self.max_missed = sup.max_missed_samples
         self.heartbeat_timeout = sup.heartbeat_timeout_periods * heartbeat_period
         self.max_overruns = sup.max_consecutive_overruns
+        #: s, the longest sample-to-command latency the stability check verified (check-config)
+        self.verified_latency = config.rig.bus.command_latency
+        self.timing_cycles = sup.host_timing_cycles
+        self.timing_stops = sup.host_timing_action is not LimitAction.LOG
+        self.stall_timeout = sup.stall_timeout_periods * self.period
         self.max_velocity = sup.max_velocity
         self.max_torque = sup.max_torque
         self.stop_duration = sup.category1_duration
@@ -176,6 +196,7 @@ class Supervisor:
         safety = config.controller.safety
         self.limits_on = safety.modulation is not SafetyMode.OFF and safety.power_max > 0
         self.energy_margin = sup.energy_margin
+        self.energy_max = safety.energy_max
         #: the energy check's allowance beyond the margin: the monitor's quantisation (J)
         self.energy_tolerance = config.controller.monitor.tolerance
         #: J above P_max in the window that trips the power check
@@ -194,6 +215,8 @@ class Supervisor:
         self.text = ""
         self.stop_category: int | None = None
         self.transitions: list[tuple[float, State, Reason, str]] = []
+        #: cycles whose latency left the verified range, since construction
+        self.timing_out_total = 0
         self._reset_counters()
 
     def _reset_counters(self) -> None:
@@ -202,6 +225,10 @@ class Supervisor:
         self._error_frames: collections.deque[tuple[float, int]] = collections.deque()
         self._error_frames_in_window = 0
         self.overruns = 0
+        #: the last 2 x host_timing_cycles cycles: the effective latency (s) of those out of range, else 0
+        self._timing: collections.deque[float] = collections.deque(maxlen=2 * self.timing_cycles)
+        self._timing_out = 0  # of them, out of range
+        self._timing_recent: collections.deque[tuple[float, float]] = collections.deque()  # (t, s) in 1 s
         self._violating: set[Reason] = set()  # log-only violations in progress (one notice each)
         self._notice = ""
         self._last_q: float | None = None
@@ -255,13 +282,11 @@ class Supervisor:
         if reason is Reason.END_OF_RUN and self.state is State.STOPPING:
             # the run's end cuts a controlled stop short; the stop's reason and category stay
             return self.torque_off_now(t, text)
-        if reason is Reason.END_OF_RUN:  # not a stop: torque off, no category
-            self.stop_category = None
-            self._go(t, State.SAFE, reason, text)
-            return self._decision(True)
         category = self.user_stop_category if reason is Reason.USER_STOP else STOP_CATEGORY.get(reason, 0)
         if self.state is State.STOPPING and category == 1:
             return self._decision(False)
+        if reason is not Reason.HOST_TIMING and reason not in NORMAL_REASONS:
+            text += self.timing_note(t)
         self.stop_category = category
         if category == 1 and self.state is State.RUNNING:
             self._stop_started = t
@@ -296,8 +321,15 @@ class Supervisor:
             if fault is not None:
                 return self.trip(t, *fault)
             assert self._stop_started is not None
+            if obs.unloaded:
+                self._go(t, State.SAFE, self.reason, f"{self.text}; controlled stop complete after "
+                                                     f"{t - self._stop_started:.3f} s (load at rest, spring "
+                                                     "unloaded), torque off")
+                return self._decision(True)
             if t - self._stop_started >= self.stop_duration - 1e-9:
-                self._go(t, State.SAFE, self.reason, f"{self.text}; controlled stop complete, torque off")
+                self._go(t, State.SAFE, self.reason,
+                         f"{self.text}; controlled stop ended after category1_duration "
+                         f"{self.stop_duration:g} s, torque off")
                 return self._decision(True)
             return self._decision(False)
         if self.state is not State.RUNNING:
@@ -309,7 +341,8 @@ class Supervisor:
 
     def _category0(self, obs: Observation) -> tuple[Reason, str] | None:
         if obs.stalled:
-            return Reason.STALL, "control thread stalled; stall watchdog disabled the amplifier"
+            return Reason.STALL, (f"control thread stalled: not fed for {self.stall_timeout * 1e3:.1f} ms "
+                                  "(stall_timeout_periods); the stall watchdog disabled the amplifier")
         if obs.bus_error:
             return Reason.BUS_ERROR, obs.bus_error
         if obs.bus_passive:
@@ -325,7 +358,8 @@ class Supervisor:
                 f"no valid heartbeat from {obs.heartbeat_node} for {obs.heartbeat_age:.3f} s "
                 f"(timeout {self.heartbeat_timeout:.3f} s)")
         if obs.amp_fault:
-            return Reason.AMPLIFIER_FAULT, "amplifier reports FAULT"
+            return Reason.AMPLIFIER_FAULT, f"amplifier reports FAULT ({obs.amp_detail})" if obs.amp_detail \
+                else "amplifier reports FAULT"
         if obs.node_problem:
             return Reason.NODE_STATE, obs.node_problem
         if obs.duplicate_node:
@@ -349,9 +383,11 @@ class Supervisor:
             return None
         self.missed = 0
         if obs.amp_status_ok and not obs.amp_enabled:
-            return Reason.AMPLIFIER_NOT_ENABLED, "amplifier reports DISABLED while running"
+            return Reason.AMPLIFIER_NOT_ENABLED, (f"amplifier reports {obs.amp_detail or 'DISABLED'} while "
+                                                  "running")
         if obs.encoder_error:
-            return Reason.ENCODER_ERROR, "encoder board reports an encoder error"
+            return Reason.ENCODER_ERROR, (f"encoder board reports an encoder error ({obs.encoder_detail})"
+                                          if obs.encoder_detail else "encoder board reports an encoder error")
         if abs(obs.tau) > self.max_torque:
             return Reason.IMPLAUSIBLE_TORQUE, (
                 f"spring torque estimate {obs.tau:.3f} Nm beyond max_torque {self.max_torque} Nm")
@@ -372,9 +408,49 @@ class Supervisor:
             m = self.momentum
             return Reason.MOMENTUM_MISMATCH, (
                 f"flywheel momentum balance (eq. 3) off by {m.residual:+.4f} Nm s over "
-                f"{m.count - 1} periods, allowed {m.bound:.4f}: an encoder is stuck or wrong, "
-                "or the amplifier does not apply the commanded torque")
+                f"{m.count - 1} periods, allowed {m.bound:.4f}: the flywheel did not move as the commanded "
+                "torque and the spring should move it (an encoder stuck or wrong, the amplifier not "
+                "applying the command, or the command taking effect later than the host assumes)")
         return None
+
+    def _host_timing(self, obs: Observation) -> tuple[Reason, str] | None:
+        """The loop's timing against the range the stability check verified: the previous command's
+        latency, plus the lateness of this sample beyond one period, within ``rig.bus.command_latency``."""
+        late = max(0.0, obs.interval - self.period) if obs.interval > 0.0 else 0.0
+        effective = obs.latency + late
+        window = self._timing
+        if len(window) == window.maxlen and window[0] > 0.0:
+            self._timing_out -= 1
+        out = effective > self.verified_latency * (1.0 + 1e-9) + 1e-9
+        window.append(effective if out else 0.0)
+        recent = self._timing_recent
+        if out:
+            self._timing_out += 1
+            self.timing_out_total += 1
+            recent.append((obs.t, effective))
+        while recent and recent[0][0] <= obs.t - 1.0:
+            recent.popleft()
+        if self._timing_out >= self.timing_cycles:
+            worst = max(window)
+            return Reason.HOST_TIMING, (
+                f"host timing out of the range the stability check verified: sample-to-command latency "
+                f"up to {worst * 1e3:.2f} ms (this cycle: {obs.latency * 1e3:.2f} ms + a sample "
+                f"{late * 1e3:.2f} ms late) > rig.bus.command_latency {self.verified_latency * 1e3:.2f} ms "
+                f"in {self._timing_out} of the last {len(window)} cycles (host_timing_cycles "
+                f"{self.timing_cycles}); a quieter host or a slower control_rate keeps it in range, "
+                "and on a virtual rig supervisor.host_timing_action: log only reports it (profile "
+                "development-bus)")
+        return None
+
+    def timing_note(self, t: float) -> str:
+        """``"; host timing out of range for N cycles before this stop (...)"`` when the last second
+        had cycles out of the verified range, else ``""``."""
+        recent = [e for tt, e in self._timing_recent if tt > t - 1.0]
+        if not recent:
+            return ""
+        return (f"; host timing out of range for {len(recent)} cycle(s) in the second before this stop "
+                f"(sample-to-command latency up to {max(recent) * 1e3:.2f} ms > verified "
+                f"{self.verified_latency * 1e3:.2f} ms)")
 
     def _count_error_frames(self, t: float, n: int) -> int:
         """Error frames within the window ending at ``t`` (s), this cycle's ``n`` included."""
@@ -389,9 +465,21 @@ class Supervisor:
     def _category1(self, obs: Observation) -> tuple[Reason, str] | None:
         self.overruns = self.overruns + 1 if obs.overrun else 0
         if self.overruns >= self.max_overruns:
-            return Reason.LOOP_OVERRUN, f"{self.overruns} consecutive loop overruns"
+            return Reason.LOOP_OVERRUN, (
+                f"{self.overruns} consecutive loop overruns (cycles longer than the period "
+                f"{self.period * 1e3:.2f} ms; max_consecutive_overruns {self.max_overruns})")
+        timing = self._host_timing(obs)
+        if timing is not None:
+            if self.timing_stops:
+                return timing
+            if Reason.HOST_TIMING not in self._violating:  # log-only: one notice per run
+                self._violating.add(Reason.HOST_TIMING)
+                self._notice = f"HOST_TIMING (host_timing_action log, the run goes on): {timing[1]}"
         if self.stop_on_active and obs.active:
-            return Reason.ACTIVE_BEHAVIOUR, "passivity monitor observed active behaviour (eq. 2)"
+            return Reason.ACTIVE_BEHAVIOUR, (
+                f"passivity monitor observed active behaviour (eq. 2): E_act - E_con = "
+                f"{obs.balance * 1e3:.2f} mJ over its window, above the "
+                f"{obs.balance_tolerance * 1e3:.2f} mJ it allows")
         if self.limits_on:
             for reason, text in self._limit_violations(obs):
                 if self.limits_stop:
@@ -405,7 +493,16 @@ class Supervisor:
         """The energy and power checks on the physical quantities of ``LimitMonitor``."""
         found = []
         allowed = obs.available * (1.0 + self.energy_margin) + self.energy_tolerance
-        if obs.delivered > allowed:
+        if obs.guarded:  # a policy: the filter's bound on the load's energy while the actuator pushes
+            limit = self.energy_max * (1.0 + self.energy_margin) + self.energy_tolerance
+            if obs.P_act > 0.0 and obs.load_energy > limit:
+                found.append((Reason.ENERGY_LIMIT, (
+                    f"the load and the spring hold {obs.load_energy:.3f} J while the actuator pushes, more "
+                    f"than E_max = {self.energy_max:g} J (+{self.energy_margin:.0%}): the energy filter's "
+                    "bound failed")))
+            else:
+                self._violating.discard(Reason.ENERGY_LIMIT)
+        elif obs.delivered > allowed:
             found.append((Reason.ENERGY_LIMIT, (
                 f"the load received {obs.delivered:.3f} J in this excursion, more than the "
                 f"{obs.available:.3f} J the spring and the rendered field held when it began "
