@@ -11,7 +11,7 @@ import canmatrix
 import canmatrix.formats
 import pytest
 from crc import Calculator, Crc8
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from sea_hil.config.loading import load_config
@@ -335,8 +335,36 @@ def test_endpoint_counter_rules() -> None:
     lost = amp.receive(frames[4])  # 2 and 3 lost
     assert isinstance(lost, Received) and amp.last_verdict is CounterVerdict.OK_SOME_LOST
     assert amp.receive(frames[9]).reason is RejectReason.WRONG_SEQUENCE
-    assert isinstance(amp.receive(frames[10]), Received), "resynchronised after a wrong sequence"
+    assert isinstance(amp.receive(frames[5]), Received), "a rejected frame does not move the counter"
     assert amp.last_verdict is CounterVerdict.OK
+    assert amp.receive(frames[12]).reason is RejectReason.WRONG_SEQUENCE
+    assert isinstance(amp.receive(frames[13]), Received), "two in a row of a new sequence: resynchronised"
+    assert amp.last_verdict is CounterVerdict.OK_SOME_LOST
+
+
+@SETTINGS
+@given(last=st.integers(0, 15), replayed=st.integers(0, 15))
+def test_a_replayed_frame_never_rejects_the_next_genuine_one(last: int, replayed: int) -> None:
+    # a replayed (or stray) frame that the counter check rejects, between two genuine frames of a
+    # sequence: the genuine frame after it is accepted (the stop's disable must not be the frame
+    # that is dropped).  A replay 1..max_delta ahead is indistinguishable from lost frames and is
+    # accepted (AUTOSAR's MaxDeltaCounter); the CRC and the contents' checks are what remain.
+    monitor = CounterMonitor()
+    monitor.check(0x310, last)
+    verdict = monitor.check(0x310, replayed)
+    assume(verdict in (CounterVerdict.REPEATED, CounterVerdict.WRONG_SEQUENCE))
+    assert monitor.check(0x310, (last + 1) % 16) is CounterVerdict.OK
+
+
+def test_a_restarted_sender_is_followed_after_two_frames() -> None:
+    monitor = CounterMonitor()
+    for c in (0, 1, 2):
+        monitor.check(0x310, c)
+    assert monitor.check(0x310, 9) is CounterVerdict.WRONG_SEQUENCE  # the new sequence's first
+    assert monitor.check(0x310, 10) is CounterVerdict.OK_SOME_LOST  # its second: followed
+    assert monitor.check(0x310, 11) is CounterVerdict.OK
+    assert monitor.check(0x310, 9) is CounterVerdict.WRONG_SEQUENCE
+    assert monitor.check(0x310, 3) is CounterVerdict.WRONG_SEQUENCE, "not one step on from the candidate"
 
 
 @SETTINGS

@@ -60,12 +60,15 @@ void sea_rig_e2e_counter_init(struct sea_rig_e2e_counter_t *monitor, uint8_t max
     monitor->max_delta = max_delta;
     monitor->last = 0u;
     monitor->has_last = false;
+    monitor->candidate = 0u;
+    monitor->has_candidate = false;
 }
 
 enum sea_rig_e2e_verdict_t sea_rig_e2e_counter_check(struct sea_rig_e2e_counter_t *monitor,
                                                      uint8_t counter)
 {
     uint8_t delta;
+    bool resync;
     counter %= SEA_RIG_E2E_COUNTER_MODULO;
     if (!monitor->has_last) {
         monitor->has_last = true;
@@ -76,9 +79,19 @@ enum sea_rig_e2e_verdict_t sea_rig_e2e_counter_check(struct sea_rig_e2e_counter_
     if (delta == 0u) {
         return SEA_RIG_E2E_REPEATED;
     }
-    monitor->last = counter;
+    resync = monitor->has_candidate
+             && (uint8_t)((counter + SEA_RIG_E2E_COUNTER_MODULO - monitor->candidate)
+                          % SEA_RIG_E2E_COUNTER_MODULO) == 1u;
+    monitor->has_candidate = false;
     if (delta > monitor->max_delta) {
+        if (resync) {
+            monitor->last = counter; /* two in a row of a new sequence: the sender restarted */
+            return SEA_RIG_E2E_OK_SOME_LOST;
+        }
+        monitor->candidate = counter;
+        monitor->has_candidate = true;
         return SEA_RIG_E2E_WRONG_SEQUENCE;
     }
+    monitor->last = counter;
     return (delta == 1u) ? SEA_RIG_E2E_OK : SEA_RIG_E2E_OK_SOME_LOST;
 }

@@ -42,22 +42,26 @@ enum sea_rig_e2e_verdict_t {
     SEA_RIG_E2E_OK = 1,             /**< advanced by 1: accept */
     SEA_RIG_E2E_OK_SOME_LOST = 2,   /**< advanced by 2..max_delta: accept, frames were lost */
     SEA_RIG_E2E_REPEATED = 3,       /**< not advanced: stale, reject */
-    SEA_RIG_E2E_WRONG_SEQUENCE = 4  /**< advanced by more than max_delta: reject, resync */
+    SEA_RIG_E2E_WRONG_SEQUENCE = 4  /**< advanced by more than max_delta: reject */
 };
 
 /** Receiver state of one CAN ID. */
 struct sea_rig_e2e_counter_t {
     uint8_t max_delta; /**< largest accepted advance, 1..15 (host default 3) */
-    uint8_t last;
+    uint8_t last;      /**< the last accepted counter */
     bool has_last;
+    uint8_t candidate; /**< the last WRONG_SEQUENCE counter (a restarted sender's first frame) */
+    bool has_candidate;
 };
 
 void sea_rig_e2e_counter_init(struct sea_rig_e2e_counter_t *monitor, uint8_t max_delta);
 
 /**
  * Classify @p counter of a frame whose CRC is good.  Only INITIAL, OK and OK_SOME_LOST frames
- * may feed a watchdog.  REPEATED leaves the state alone; WRONG_SEQUENCE resynchronises on
- * @p counter (the next frame with counter + 1 is OK again).
+ * may feed a watchdog, and only they move the accepted counter: a replayed or stray frame never
+ * makes the sender's next genuine frame look out of sequence.  A WRONG_SEQUENCE counter is kept as
+ * a candidate; the next frame one step on from it (and not in sequence with the accepted counter)
+ * is a restarted sender's second frame: accepted as OK_SOME_LOST (resynchronised).
  */
 enum sea_rig_e2e_verdict_t sea_rig_e2e_counter_check(struct sea_rig_e2e_counter_t *monitor,
                                                      uint8_t counter);

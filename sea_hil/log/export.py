@@ -151,7 +151,10 @@ class _AscWriter(can.ASCWriter):
         super().__init__(file)
 
     def _format_header_datetime(self, dt: datetime) -> str:
-        return super()._format_header_datetime(self._start_dt)
+        # three digits of ms, zero-padded: python-can 4.6 writes 11 ms as ".11", which its own
+        # reader (and CANoe) reads as 110 ms
+        start = self._start_dt
+        return start.strftime(self.FORMAT_DATE.format(f"{start.microsecond // 1000:03d}"))
 
     def log_event(self, message: str, timestamp: float | None = None) -> None:
         if message and not self.header_written:

@@ -49,6 +49,13 @@ class CounterMonitor:
 
     ``max_delta`` is the largest accepted counter advance (AUTOSAR MaxDeltaCounter):
     1 means no frame may be lost, 2..15 tolerates lost frames in between.
+
+    A rejected frame (REPEATED, WRONG_SEQUENCE) never moves the accepted counter: a replayed or
+    stray frame cannot make the sender's next genuine frame look out of sequence.  A sender that
+    really restarted its counters (a host reconnecting) is followed after two frames in a row of
+    its new sequence (AUTOSAR's resynchronisation with SyncCounter 1): the first is rejected and
+    remembered as a candidate, the second, one step on from it and not in sequence with the
+    accepted counter, is accepted as OK_SOME_LOST.
     """
 
     def __init__(self, max_delta: int = 3) -> None:
@@ -56,9 +63,10 @@ class CounterMonitor:
             raise ValueError(f"max_delta {max_delta} out of range [1, {COUNTER_MODULO - 1}]")
         self.max_delta = max_delta
         self._last: dict[int, int] = {}
+        self._candidate: dict[int, int] = {}  # the last WRONG_SEQUENCE counter per frame ID
 
     def check(self, frame_id: int, counter: int) -> CounterVerdict:
-        """Classify ``counter``; only frames not REPEATED/WRONG_SEQUENCE update the state."""
+        """Classify ``counter``; only accepted frames (INITIAL, OK, OK_SOME_LOST) move the state."""
         last = self._last.get(frame_id)
         if last is None:
             self._last[frame_id] = counter
@@ -66,8 +74,12 @@ class CounterMonitor:
         delta = counter_advance(last, counter)
         if delta == 0:
             return CounterVerdict.REPEATED
+        candidate = self._candidate.pop(frame_id, None)
         if delta > self.max_delta:
-            self._last[frame_id] = counter  # resynchronise on the next frame
+            if candidate is not None and counter_advance(candidate, counter) == 1:
+                self._last[frame_id] = counter  # two in a row of a new sequence: the sender restarted
+                return CounterVerdict.OK_SOME_LOST
+            self._candidate[frame_id] = counter
             return CounterVerdict.WRONG_SEQUENCE
         self._last[frame_id] = counter
         return CounterVerdict.OK if delta == 1 else CounterVerdict.OK_SOME_LOST
@@ -76,8 +88,10 @@ class CounterMonitor:
         """Forget the last counter of one frame ID (or of all)."""
         if frame_id is None:
             self._last.clear()
+            self._candidate.clear()
         else:
             self._last.pop(frame_id, None)
+            self._candidate.pop(frame_id, None)
 
 
 class CounterSource:
