@@ -269,3 +269,22 @@ def test_the_log_of_a_refused_call_names_it(tmp_path: Path) -> None:
         rig.run(lambda s, t: rig.close() if t > 0.1 else None, duration=1.0)
     texts = [r["reason_text"] for r in Log(log).messages("/safety/supervisor")]
     assert any("Rig.close: called from inside the policy" in t for t in texts)
+
+
+def test_a_fast_load_braked_by_random_requests_stays_within_the_power_budget() -> None:
+    # the 10 000-episode campaign's failure (tests/campaign_cases/episode_2792_power_excess.py):
+    # urgent unloading and the torque loop took turns every cycle; an unloading now holds for its
+    # horizon (failed before: 2.19 mJ above P_max in 50 ms against a budget of 1.25 mJ)
+    import importlib.util
+
+    from sea_hil.experiments.campaign.episode import run_episode
+
+    path = Path(__file__).resolve().parent / "campaign_cases" / "episode_2792_power_excess.py"
+    spec = importlib.util.spec_from_file_location("episode_2792", path)
+    assert spec is not None and spec.loader is not None
+    case = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(case)
+    result = run_episode(case.SPEC, trace=case.TRACE, log=None, record=False)
+    verdicts = {v.guarantee: v for v in result.verdicts}
+    assert verdicts["power_excess"].held, verdicts["power_excess"]
+    assert all(v.held for v in result.verdicts), result.verdicts

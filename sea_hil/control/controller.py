@@ -7,7 +7,7 @@ the current is what it is.  No bus, clock, I/O, logging or numpy in the hot path
 Timing: the command computed from cycle n's sample is applied by the amplifier during the next
 period (transport delay of one period); the monitor accounts the control-port work with the
 torque that was actually acting (the previous command).  Construction runs the discrete-time
-stability check (:mod:`sea_hil.stability`) and refuses an unstable configuration.
+stability check (:mod:`sea_hil.control.stability`) and refuses an unstable configuration.
 """
 
 from __future__ import annotations
@@ -173,6 +173,11 @@ class SafetyController:
                                     else math.inf)
         self._reference_speed = 0.0  # rad/s, the last policy reference's q*_dot (as limited)
         self._horizon = horizon
+        #: cycles an urgent unloading, once begun, goes on while the spring still has something to
+        #: unload (the unloading horizon): switching between (9)'s gains and the unloading gains
+        #: every cycle, at speed, makes a limit cycle of the motor torque
+        self._unload_hold = max(1, math.ceil(self.filter.unloading_horizon / rig.period))
+        self._unloading = 0  # cycles of the current unloading still held
 
         self._last_valid_t: float | None = None  # s, time of the last valid sample
         #: valid samples the momentum observer needs before its external torque is worth anything
@@ -182,6 +187,7 @@ class SafetyController:
         self._observer_settle = self.estimator.settle_samples()
         self._valid_samples = 0
         self._started_loaded = False
+        self._unloading = 0
         self._tau_m_applied = 0.0  # command of the previous cycle (Nm)
         self._tau_m_before = 0.0  # command of the cycle before that (Nm)
 
@@ -339,8 +345,15 @@ class SafetyController:
             elif stop and filt.on:  # a controlled stop unloads the spring within P_max as well
                 target = tau_ref
                 unload = filt.urgent(tau, q_dot)
+            if guard or stop:
+                if unload:
+                    self._unloading = self._unload_hold
+                elif self._unloading > 0:
+                    unload = True  # an unloading goes on for its horizon (see _unload_hold)
+                    self._unloading -= 1
             if unload and tau * target >= 0.0 and abs(tau) <= abs(target):
                 unload = False  # nothing to unload: the spring is below its target (the loop loads it)
+                self._unloading = 0
             if unload:
                 tau_ref = filt.unloading_target(target, tau, q_dot)
                 tau_ff = torque.feedforward(0.0, 0.0, tau_ref, 0.0, 0.0, q_ddot, 0.0, 0.0)

@@ -128,6 +128,10 @@ def episode_config(spec: EpisodeSpec, config_dir: Path | str = CONFIG_DIR,
 
 #: k, M and B scales of a rig variation
 SCALES = (0.8, 0.9, 1.0, 1.1, 1.2)
+#: command delays of a rig variation, as shares of the verified rig.bus.command_latency
+DELAY_FRACTIONS = (0.0, 0.25, 0.5, 0.75, 1.0)
+#: the longest command delay of a rig variation, as a share of its control period
+MAX_DELAY_SHARE = 0.9
 #: draws of a rig variation before an episode is given up (the stability check refused them all)
 MAX_DRAWS = 40
 
@@ -275,13 +279,15 @@ def run_episode(spec: EpisodeSpec, config_dir: Path | str = CONFIG_DIR, override
 
 def draw_specs(seed: int, episodes: int, families: tuple[str, ...], laws: tuple[str, ...],
                rates: tuple[tuple[int, float], ...], scenarios: tuple[str, ...], duration: float,
-               start: int = 0) -> list[EpisodeSpec]:
+               start: int = 0, latency: float = 1e-3) -> list[EpisodeSpec]:
     """Episodes ``start`` .. ``start + episodes - 1`` of the campaign ``seed`` (each drawn from its
     own generator, so episode n is the same whatever the count or the order).
 
     ``rates``: (Hz, weight); the rig variation: k, M, B each from 0.8 to 1.2 in steps of 0.1, a
-    command delay of 0, half or all of ``rig.bus.command_latency`` (0.5 ms as shipped).  The
-    ``hold_release`` family runs on the scenarios with a hand.
+    command delay of 0, a quarter, half, three quarters or all of ``latency`` (s: the verified
+    ``rig.bus.command_latency``, 1 ms as shipped), at most :data:`MAX_DELAY_SHARE` of the period
+    (the lockstep rig applies a command within its period).  The ``hold_release`` family runs on
+    the scenarios with a hand.
     """
     hz = [r for r, _ in rates]
     weights = [w for _, w in rates]
@@ -292,8 +298,10 @@ def draw_specs(seed: int, episodes: int, families: tuple[str, ...], laws: tuple[
         family = families[index % len(families)]
         held = [s for s in scenarios if s in ("paper-pull-release", "free-release")] or list(scenarios)
         scenario = rng.choice(held if family == "hold_release" else scenarios)
+        seed_, law, rate = rng.getrandbits(32), rng.choice(laws), rng.choices(hz, weights)[0]
+        k_scale, M_scale, B_scale = rng.choice(scales), rng.choice(scales), rng.choice(scales)
+        delay = rng.choice(DELAY_FRACTIONS) * min(latency, MAX_DELAY_SHARE / rate)
         out.append(EpisodeSpec(
-            index=index, seed=rng.getrandbits(32), family=family, scenario=scenario, law=rng.choice(laws),
-            rate=rng.choices(hz, weights)[0], k_scale=rng.choice(scales), M_scale=rng.choice(scales),
-            B_scale=rng.choice(scales), command_delay=rng.choice((0.0, 0.25e-3, 0.5e-3)), duration=duration))
+            index=index, seed=seed_, family=family, scenario=scenario, law=law, rate=rate,
+            k_scale=k_scale, M_scale=M_scale, B_scale=B_scale, command_delay=delay, duration=duration))
     return out

@@ -33,6 +33,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
+from sea_hil.config.loading import load_config
 from sea_hil.errors import ConfigError
 from sea_hil.experiments.campaign.episode import EpisodeResult, EpisodeSpec, draw_specs, run_episode
 from sea_hil.experiments.campaign.families import FAMILIES
@@ -141,8 +142,9 @@ def run_campaign(settings: Settings, *, executor_kind: str = "local", jobs: int 
     """Run the episodes of ``settings`` (see the module docstring); ``progress(done, total, result)``
     after each episode, ``stopped()`` asked between chunks (an operator stop: no new chunk starts)."""
     start = time.monotonic()
+    latency = load_config(settings.config_dir, list(settings.overrides)).rig.bus.command_latency
     specs = draw_specs(settings.seed, settings.episodes, settings.families, settings.laws, settings.rates,
-                       settings.scenarios, settings.duration)
+                       settings.scenarios, settings.duration, latency=latency)
     jobs = max(1, min(jobs or os.cpu_count() or 1, math.ceil(len(specs) / CHUNK) or 1))
     campaign = Campaign(settings, executor=executor_kind, jobs=jobs)
     results: list[EpisodeResult] = []
