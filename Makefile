@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 RUN_ARGS ?=
 
-.PHONY: run test lint bench mutation clean
+.PHONY: run test test-busy lint bench mutation clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -19,6 +19,11 @@ run: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
+
+# the suite beside 3 CPU-bound processes and a second copy of the wall-clock tests in a loop
+# (tools/test_busy.py; docs/testing.md): what a developer's busy machine does to CI
+test-busy: $(STAMP)
+	$(BIN)/python tools/test_busy.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

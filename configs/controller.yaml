@@ -6,7 +6,11 @@ impedance:
   damping_ratio: 1.0           # zeta of eq. (18)
   torque_law: cascaded         # cascaded = eq. (9) + (11); intrinsic = K = k, eqs. (13)-(15)
 safety:
-  modulation: "on"             # "on" = eqs. (16)-(19); "off" = nominal K and D
+  modulation: release_aware    # release_aware = (16)-(19) + a hold-torque cap and a release reflex, so that
+                               # an unexpected release stays within P_max (docs/controller.md); "on" = the
+                               # paper's eqs. (16)-(19) alone (`--safety on`; `sea-hil experiment paper`
+                               # runs it), which holds up to 0.371 Nm and releases that at 1.36 W or more;
+                               # "off" = nominal K and D
   energy_max: 0.25             # E_p^max, J (Sec. IV)
   power_max: 0.25              # P_act^max, W (Sec. IV)
   dissipative_damping: 0.04    # Nm s/rad, D of the strictly dissipative mode (E_max = P_max = 0, K = 0)

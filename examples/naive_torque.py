@@ -3,7 +3,7 @@
 The policy is a stiff proportional controller to 3 rad, ``tau* = 20 Nm/rad (3 - q)``: it asks for
 60 Nm at the start, 100 times what the spring can safely hold, and as it overshoots it asks for
 the same in the other direction.  Every request passes the energy/power filter
-(:mod:`sea_hil.control.torque_filter`; docs/api.md, "Torque requests"): the applied tau* stays
+(:mod:`sea_hil.control.energy_filter`; docs/api.md, "Torque requests"): the applied tau* stays
 within the hold cap and sqrt(2 k E_max), the energy the requests put into the load within the
 tank of E_max, and the power the command releases within P_max.  The example keeps the
 unfiltered request next to the applied one (``ControlOutput.tau_request`` and ``tau_ref``) and

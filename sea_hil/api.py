@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from sea_hil.config.laws import LAWS
 from sea_hil.config.loading import load_config, load_scenario, profile_overrides, scenario_from_mapping
 from sea_hil.config.model import Config
 from sea_hil.config.scenario import Scenario
@@ -48,14 +49,8 @@ from sea_hil.resources import CONFIG_DIR
 from sea_hil.rig.plant import Truth
 from sea_hil.session import RunOptions, Session
 
-#: ``modulation=`` of :func:`open_rig` (and ``sea-hil run --safety``) as config overrides
-MODULATIONS: dict[str, tuple[str, ...]] = {
-    "on": ("controller.safety.modulation=on",),
-    "off": ("controller.safety.modulation=off",),
-    "release-aware": ("controller.safety.modulation=release_aware",),
-    "dissipative": ("controller.safety.modulation=on", "controller.safety.energy_max=0",
-                    "controller.safety.power_max=0"),
-}
+#: ``modulation=`` of :func:`open_rig` (and ``sea-hil run --safety``): :data:`sea_hil.config.laws.LAWS`
+MODULATIONS = LAWS
 
 #: the world of :func:`open_rig` without a scenario: a free load at rest, no hand, wall or fault
 FREE_WORLD: dict[str, Any] = {"description": "a free load at rest (the API's default world)",

@@ -29,7 +29,7 @@ class ConfigError(SeaHilError, ValueError):
         self.source = source
         self.key = key
         self.problem = problem
-        super().__init__(f"{source}: {key}: {problem}")
+        super().__init__(f"{source}: {key}: {problem}" if key else f"{source}: {problem}")
 
 
 class ProtocolError(SeaHilError):

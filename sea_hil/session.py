@@ -84,6 +84,7 @@ class RunResult:
     lockstep: bool = True
     wall_s: float = 0.0  # wall-clock time of the whole session (bring-up to log closed)
     period: float = 0.0  # s, control period (simulated time = cycles * period)
+    torque_per_amp: float = 0.0  # Nm of motor torque at the flywheel per A (belt_ratio x Kt)
 
     @property
     def simulated_s(self) -> float:
@@ -278,6 +279,16 @@ class Session:
             logger.wait_ready()
             if options.on_live is not None and logger.live_url:
                 options.on_live(logger.live_url)
+            live = options.live
+            if live is not None:
+                if live.wait > 0.0:  # before bring-up: the viewer sees the run from its start
+                    logger.event(clock.wall_ns(), "INFO", f"live view: waiting up to {live.wait:g} s for a "
+                                 f"viewer at {logger.live_url}")
+                    seen = logger.wait_for_viewer(live.wait)
+                    logger.event(clock.wall_ns(), "INFO", "live view: a viewer subscribed" if seen else
+                                 f"live view: no viewer within {live.wait:g} s; running without one")
+                if live.pace and isinstance(clock, LockstepClock):
+                    clock.pace_while = logger.viewer_watching.is_set
         if options.status is not None:
             self._status_thread = threading.Thread(target=_status_loop,
                                                    args=(options.status, driver, self._status_stop),
@@ -360,11 +371,13 @@ class Session:
                 if self._rig_bus is not None:
                     with contextlib.suppress(Exception):
                         self._rig_bus.shutdown()
+                rig = self.config.rig
                 self.result = RunResult(
                     summary=self.summary, log_path=log_path,
                     expected_stop=_stopped_by_an_injected_fault(self.summary, self.scenario),
                     bringup_error=self.bringup_error, dropped_log_records=dropped, lockstep=self.lockstep,
-                    wall_s=time.monotonic() - self._wall_start, period=self.config.rig.period)
+                    wall_s=time.monotonic() - self._wall_start, period=self.config.rig.period,
+                    torque_per_amp=rig.plant.belt_ratio * rig.amplifier.torque_constant)
         return self.result
 
 

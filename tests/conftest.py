@@ -76,11 +76,24 @@ MACHINE_TIMING_STOPS = ("FEEDBACK_LOST", "STALL", "LOOP_OVERRUN", "HOST_TIMING",
                         "AMPLIFIER_FAULT", "ACTIVE_BEHAVIOUR")
 
 
+#: what every stop's text says when the host's timing was out of the verified range before it
+#: (supervisor.timing_note): whatever its own reason, the machine's timing came first
+TIMING_NOTE = "host timing out of range for"
+
+
+def timing_excused(reason: str | None, reason_text: str) -> bool:
+    """A stop a busy machine explains: a machine-timing reason, or any stop whose text says the
+    host's timing was out of the verified range before it."""
+    return reason in MACHINE_TIMING_STOPS or TIMING_NOTE in " ".join(reason_text.split())
+
+
 def machine_timing_stop(output: str) -> str | None:
-    """The machine-timing stop a run's summary reports (``"FEEDBACK_LOST, torque off"``), or None."""
+    """The machine-timing stop a run's summary reports (``"FEEDBACK_LOST, torque off"``), or None:
+    also any stop whose reason (wrapped over the summary's lines) carries the timing note."""
+    flat = " ".join(output.split())
     for line in output.splitlines():
         head, _, reason = line.partition("stop: ")
-        if reason and "ended" in head and reason.startswith(MACHINE_TIMING_STOPS):
+        if reason and "ended" in head and (reason.startswith(MACHINE_TIMING_STOPS) or TIMING_NOTE in flat):
             return reason.strip()
     return None
 

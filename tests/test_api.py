@@ -364,7 +364,7 @@ def test_the_examples_in_docs_api_md_and_the_readme_run(tmp_path: Path, monkeypa
 
 @pytest.mark.realtime
 def test_the_same_script_runs_in_real_time_with_the_bring_up_at_run():
-    from conftest import MACHINE_TIMING_STOPS, REALTIME_OVERRIDES
+    from conftest import REALTIME_OVERRIDES, timing_excused
 
     with sea_hil.open_rig(lockstep=False, overrides=[*REALTIME_OVERRIDES,
                                                      "supervisor.stall_timeout_periods=20"]) as rig:
@@ -372,5 +372,6 @@ def test_the_same_script_runs_in_real_time_with_the_bring_up_at_run():
         summary = rig.run(lambda state, t: Reference(q=0.2), duration=0.5)
     # completion only, never timing: a shared machine may stop a real-time run by a timing watchdog
     assert summary.final_state == "SAFE" and not summary.bringup_error
-    assert summary.ended in ("END_OF_RUN", *MACHINE_TIMING_STOPS), summary.reason_text
+    assert summary.ended == "END_OF_RUN" or timing_excused(summary.ended, summary.reason_text), \
+        summary.reason_text
     assert summary.policy_calls > 0 and not summary.lockstep

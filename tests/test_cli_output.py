@@ -4,6 +4,7 @@ development bus a second process can reach."""
 
 from __future__ import annotations
 
+import signal
 import subprocess
 import sys
 import threading
@@ -83,6 +84,7 @@ def test_status_redraws_only_on_a_terminal():
     assert tty.text.count("\r") >= 20
     assert "\r" not in pipe.text and "\033" not in pipe.text
     assert pipe.text.count("status ") == 1  # one plain line per interval, not 20 redraws
+    assert "".join(pipe.text.split()).count("x") == 100, "without a terminal nothing is cut (wrapped)"
     for text in (tty.text, pipe.text):
         assert all(len(row) <= COLUMNS for row in text.replace("\r", "\n").splitlines())
 
@@ -181,8 +183,10 @@ def test_sim_in_lockstep_answers_a_host_on_the_development_bus(tmp_path):
     finally:
         sim.terminate()
         out, _ = sim.communicate(timeout=20)
-    assert sim.returncode == 0, out
+    assert sim.returncode == 128 + signal.SIGTERM, out  # the README's exit codes: stopped by SIGTERM
     assert "scenario 'quiet' starts" in out, out
+    assert "connect with `sea-hil run --bus udp_multicast:" in out and "--profile development-bus" in out, out
+    assert "--scenario quiet" in out, out
 
 
 def test_replay_reaches_another_listener_on_the_development_bus(tmp_path):

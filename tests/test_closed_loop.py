@@ -5,11 +5,15 @@ import math
 import pytest
 from closed_loop_harness import run_scenario
 
+from sea_hil.config.laws import LAWS
 from sea_hil.config.loading import load_config, load_scenario
 from sea_hil.control.controller import SafetyController, Sample, resolve_held
 from sea_hil.protocol.units import EncoderScale
 from sea_hil.rig.plant import Plant
 from sea_hil.rig.world import World
+
+#: the paper's law (eqs. 16-19): the shipped default is release-aware
+PAPER_LAW = LAWS["on"]
 
 
 def _after(run, t0):
@@ -45,7 +49,7 @@ def _check_release_power(cfg, run) -> None:
 
 
 def test_modulation_on_limits_energy_and_power():
-    cfg = load_config()
+    cfg = load_config(overrides=PAPER_LAW)
     run = run_scenario(cfg)
     E_max = cfg.controller.safety.energy_max
     assert all(o.E_p <= E_max * (1 + 1e-9) for o in run.outputs)  # the law's invariant, eq. (17)
@@ -87,7 +91,7 @@ def test_strictly_dissipative_never_releases_power(latency):
 def test_energy_limit_holds_at_every_command_latency_checked(latency):
     # the delay acts on what the load feels (torque tracking), not on the law's own E_p: the true
     # held energy and the released power are checked, at each latency
-    cfg = load_config()
+    cfg = load_config(overrides=PAPER_LAW)
     run = run_scenario(cfg, "paper-pull-release-4rad", latency=latency)
     assert _held_energy(run) <= 1.05 * cfg.controller.safety.energy_max
     _check_release_power(cfg, run)

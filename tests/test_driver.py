@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sea_hil.config.laws import LAWS
 from sea_hil.config.loading import load_config, load_scenario, scenario_from_mapping
 from sea_hil.config.model import Config
 from sea_hil.log.reader import LOG_TIME, Log
@@ -19,6 +20,9 @@ from sea_hil.session import RunOptions, run_session
 
 FAULT_AT = 0.5  # s, when each injected fault starts
 DURATION = 1.5  # s of simulated time per run
+
+#: the paper's law (eqs. 16-19): the shipped default is release-aware
+PAPER_LAW = LAWS["on"]
 
 
 def base_scenario(faults=(), duration=DURATION, q0=1.0):
@@ -31,7 +35,9 @@ def base_scenario(faults=(), duration=DURATION, q0=1.0):
 
 
 def run(tmp_path: Path, scenario, config: Config | None = None, duration=None):
-    config = config or load_config()
+    # the paper's law: the displaced start (q0 1 rad, 0.28 Nm) is beyond what the release-aware
+    # law can release within P_max (its hold cap, 0.153 Nm), and these tests are about faults
+    config = config or load_config(overrides=PAPER_LAW)
     # log_epoch 0: log times are the simulated time (and the log reproducible)
     result = run_session(config, scenario, RunOptions(duration=duration, log_path=tmp_path / "run.mcap",
                                                       log_epoch=0.0))
@@ -95,7 +101,7 @@ def test_lockstep_runs_are_deterministic(tmp_path):
 
 @pytest.mark.parametrize(("node", "frame_id"), [("encoder", "0x710"), ("amplifier", "0x720")])
 def test_bringup_fails_with_the_missing_node_named(tmp_path, node, frame_id):
-    config = load_config()
+    config = load_config(overrides=PAPER_LAW)
     scenario = base_scenario([{"kind": "silent", "node": node, "at": 0.0}])
     result = run_session(config, scenario, RunOptions(log_path=tmp_path / "run.mcap"))
     assert result.bringup_error and not result.ok
@@ -111,7 +117,7 @@ def test_a_host_heartbeat_lost_during_bringup_is_reset_and_the_run_comes_up(tmp_
     # HOST_HEARTBEAT_LOST, bring-up resets it and enables; the run proceeds as usual.
     from sea_hil.host import bringup
 
-    config = load_config()
+    config = load_config(overrides=PAPER_LAW)
     stall = config.rig.amplifier.host_heartbeat_timeout + 0.1
     original = bringup.BringUp.__init__
 
@@ -191,7 +197,7 @@ def test_stuck_load_encoder_is_caught_by_the_momentum_check_while_the_hand_pulls
 
 
 def test_feedback_loss_bridges_max_missed_samples_then_stops(tmp_path):
-    config = load_config()
+    config = load_config(overrides=PAPER_LAW)
     period = config.rig.period
     n = config.supervisor.max_missed_samples
     # A burst exactly max_missed_samples long is bridged ...

@@ -33,7 +33,7 @@ from sea_hil.experiments.envelope import (
     worst_case,
     write_outputs,
 )
-from sea_hil.experiments.paper import EnvelopeReport, _envelope_section
+from sea_hil.experiments.paper_report import EnvelopeReport, _envelope_section
 from sea_hil.log.reader import Log
 from sea_hil.resources import CONFIG_DIR
 

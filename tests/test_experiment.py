@@ -9,6 +9,7 @@ synthetic logs whose power after a release is known.
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import math
 import re
 from pathlib import Path
@@ -32,6 +33,13 @@ from sea_hil.experiments.paper import (
 )
 from sea_hil.log.reader import Log
 from sea_hil.log.writer import McapLogger
+
+_spec = importlib.util.spec_from_file_location(
+    "sea_hil_readme_sample", Path(__file__).resolve().parent.parent / "tools" / "readme_sample.py")
+assert _spec is not None and _spec.loader is not None
+_readme_tool = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_readme_tool)
+readme_sample, sample_lines = _readme_tool.readme_sample, _readme_tool.sample_lines
 
 CONFIG = load_config()
 E_MAX = CONFIG.controller.safety.energy_max
@@ -77,6 +85,8 @@ def test_paper_experiment_reproduces_the_qualitative_claims(tmp_path, capsys):
         assert all(f.name in report for f in figures)
     printed = capsys.readouterr().out
     assert str(out / "report.md") in printed and "Foxglove" in printed
+    # the README's sample output is this run's (tools/readme_sample.py writes it)
+    assert readme_sample() == sample_lines(printed), "README.md's sample is stale: run tools/readme_sample.py"
 
 
 def test_a_claim_that_fails_exits_1_and_overrides_are_the_values_in_force(tmp_path, capsys):
@@ -284,6 +294,7 @@ def test_ideal_release_peak_is_the_critically_damped_closed_form() -> None:
 
 def test_report_numbers_are_not_literals() -> None:
     """The report module carries the paper's numbers only as the paper's (no sea-hil result)."""
-    source = Path(__import__("sea_hil.experiments.paper", fromlist=["x"]).__file__).read_text()
+    source = "".join(Path(__import__(name, fromlist=["x"]).__file__).read_text()
+                     for name in ("sea_hil.experiments.paper", "sea_hil.experiments.paper_report"))
     for literal in ("0.79", "6.04", "0.785", "5.63", "14 s", "29 s"):
         assert not re.search(rf"(?<![\d.]){re.escape(literal)}(?![\d])", source), literal

@@ -131,6 +131,66 @@ def test_live_view_serves_json_with_the_log_schema_and_broadcasts_log_time() -> 
         view.close()
 
 
+def test_a_late_viewer_gets_the_bring_up_and_watching_is_known() -> None:
+    view = LiveView(LiveSettings(port=0))
+    spec = TOPICS["/log"]
+    try:
+        t0 = 1_700_000_000_000_000_000
+        for i, text in enumerate(("bring-up started", "amplifier configured", "supervisor -> RUNNING")):
+            view.publish("/log", spec.schema_name, spec.schema,
+                         json.dumps({"message": text, "level": 2, "name": "sea-hil"}).encode(), t0 + i)
+        assert not view.watched.is_set()
+        with client(view.url) as c:  # connects after the bring-up was published
+            c.wait_for_channel("/log", 5.0)
+            c.subscribe("/log")
+            got = []
+            while len(got) < 3 and (m := c.read(3.0)) is not None:
+                got.append(m[2]["message"])
+            assert got == ["bring-up started", "amplifier configured", "supervisor -> RUNNING"]
+            assert view.watched.is_set() and view.wait_for_viewer(0.0)
+        deadline = time.monotonic() + 5.0
+        while view.watched.is_set() and time.monotonic() < deadline:  # the viewer left
+            time.sleep(0.05)
+        assert not view.watched.is_set()
+    finally:
+        view.close()
+
+
+def test_a_lockstep_run_waits_for_its_viewer_and_is_paced_while_watched(tmp_path) -> None:
+    # the session waits (bounded) for a viewer before bring-up, and a watched lockstep run goes no
+    # faster than real time: 1 s of simulated time takes at least ~1 s of wall time
+    import threading
+
+    from sea_hil.config.loading import load_config, load_scenario
+    from sea_hil.session import RunOptions, run_session
+
+    port = free_port()
+    seen: list[str] = []
+
+    def viewer() -> None:
+        with client(f"ws://127.0.0.1:{port}", timeout=30.0) as c:
+            c.wait_for_channel("/log", 20.0)
+            c.subscribe("/log")
+            try:
+                while (m := c.read(3.0)) is not None:
+                    if m[0] == "/log":
+                        seen.append(m[2]["message"])
+            except ConnectionClosed:  # the run ended and its server with it
+                pass
+
+    thread = threading.Thread(target=viewer, daemon=True)
+    thread.start()
+    t0 = time.monotonic()
+    result = run_session(load_config(), load_scenario("free-release"), RunOptions(
+        duration=1.0, lockstep=True, log_path=tmp_path / "watched.mcap",
+        live=LiveSettings(port=port, wait=20.0)))
+    wall = time.monotonic() - t0
+    thread.join(timeout=30.0)
+    assert result.summary.reason == "END_OF_RUN", result.summary.reason_text
+    assert any("a viewer subscribed" in m for m in seen), seen
+    assert wall >= 0.9, f"1 s of lockstep time in {wall:.2f} s of wall time while watched"
+
+
 @pytest.mark.realtime
 def test_a_realtime_run_can_be_watched_live(processes: Processes) -> None:
     port = free_port()

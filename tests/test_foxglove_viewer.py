@@ -1,6 +1,6 @@
 """Logs and layout as the Foxglove/Lichtblick viewer reads them (issue 10).
 
-The viewer's rules are ported in :mod:`sea_hil.foxglove_rules` from Lichtblick's
+The viewer's rules are ported in :mod:`sea_hil.log.viewer_rules` from Lichtblick's
 ``packages/mcap-support/src/parseJsonSchema.ts`` / ``parseChannel.ts`` (JSON schemas) and
 ``packages/message-path/src/grammar.ne`` (message paths).  The first tests pin the port to the
 parser's behaviour (including the alert a user saw: ``Unsupported type ["number","null"] for t``);

@@ -13,6 +13,7 @@ import math
 import pytest
 from closed_loop_harness import run_scenario
 
+from sea_hil.config.laws import LAWS
 from sea_hil.config.loading import load_config, load_scenario
 from sea_hil.control.controller import SafetyController, Sample, resolve_held
 from sea_hil.control.impedance import field_potential
@@ -23,6 +24,9 @@ from sea_hil.rig.world import World
 from sea_hil.safety.supervisor import Observation, Reason, State, Supervisor
 
 HEARTBEAT = 0.1
+
+#: the paper's law (eqs. 16-19): the shipped default is release-aware
+PAPER_LAW = LAWS["on"]
 
 
 def judge(config, outputs) -> tuple[Supervisor, list[str]]:
@@ -64,7 +68,7 @@ def test_release_aware_never_trips_its_limit_checks_in_the_shipped_scenarios(nam
 
 
 def test_the_papers_law_logs_where_it_exceeds_p_max_and_runs_on():
-    config = load_config()  # modulation on, limit_action auto: log
+    config = load_config(overrides=PAPER_LAW)  # modulation on, limit_action auto: log
     sup, notices = judge(config, run_scenario(config, "paper-pull-release-4rad").outputs)
     assert sup.state is State.RUNNING
     assert notices and all(n.startswith("POWER_LIMIT") for n in notices), notices

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from closed_loop_harness import run_scenario
 
+from sea_hil.config.laws import LAWS
 from sea_hil.config.loading import load_config, scenario_from_mapping
 from sea_hil.config.model import Config
 from sea_hil.control.controller import SafetyController, Sample
@@ -32,6 +33,9 @@ RELEASE_AWARE = ["controller.safety.modulation=release_aware"]
 TOLERANCE = 1.1
 #: release phases within a control period (fractions)
 PHASES = (0.0, 0.25, 0.5, 0.75)
+
+#: the paper's law (eqs. 16-19): the shipped default is release-aware
+PAPER_LAW = LAWS["on"]
 
 
 def ideal_release_peak(M: float, K: float, q0: float) -> float:
@@ -182,7 +186,7 @@ def test_release_aware_keeps_the_shipped_releases_within_p_max(name):
 
 def test_the_paper_law_at_q_s_exceeds_p_max_where_release_aware_does_not():
     # The worst case: the energy limit's switching deflection, hold sqrt(2 E_max K_nom).
-    on = load_config()
+    on = load_config(overrides=PAPER_LAW)
     hold, peak = max((release_peak(on, q_switch(on), p) for p in PHASES), key=lambda r: r[1])
     assert hold == pytest.approx(math.sqrt(2 * 0.25 * 0.2755), rel=0.03)
     assert peak > 4 * on.controller.safety.power_max  # physics: its bound is ~1.3 W

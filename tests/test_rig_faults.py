@@ -17,6 +17,7 @@ import pytest
 
 from sea_hil.config.loading import load_config, scenario_from_mapping
 from sea_hil.config.model import Config
+from sea_hil.config.scenario import FaultKind
 from sea_hil.log.reader import LOG_TIME, Log
 from sea_hil.protocol.units import EncoderScale
 from sea_hil.session import RunOptions, run_session
@@ -164,3 +165,12 @@ def test_a_fault_below_detection_leaves_the_energy_and_power_limits_intact(tmp_p
     spring_energy = truth["tau"][after] ** 2 / (2.0 * k)
     assert spring_energy.max() <= safety.energy_max
     assert truth["P_act"][after].max() <= safety.power_max * (1.0 + config.supervisor.energy_margin)
+
+
+def test_every_fault_kind_is_described_and_documented() -> None:
+    from sea_hil.rig.faults import DESCRIPTIONS
+
+    assert set(DESCRIPTIONS) == set(FaultKind), "one DESCRIPTIONS entry per fault kind"
+    doc = (Path(__file__).resolve().parent.parent / "docs" / "scenarios.md").read_text(encoding="utf-8")
+    missing = [k.value for k in FaultKind if f"| `{k.value}` |" not in doc]
+    assert not missing, f"docs/scenarios.md's fault table lacks {missing}"

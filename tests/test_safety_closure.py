@@ -288,3 +288,19 @@ def test_a_fast_load_braked_by_random_requests_stays_within_the_power_budget() -
     verdicts = {v.guarantee: v for v in result.verdicts}
     assert verdicts["power_excess"].held, verdicts["power_excess"]
     assert all(v.held for v in result.verdicts), result.verdicts
+
+
+@pytest.mark.xfail(strict=True, reason="known gap: a load at 15 rad/s braked by the hand under the paper's "
+                                       "law (tests/campaign_cases/episode_8778_power_excess.py)")
+def test_a_fast_load_braked_by_the_hand_stays_within_the_power_budget() -> None:
+    import importlib.util
+
+    from sea_hil.experiments.campaign.episode import run_episode
+
+    path = Path(__file__).resolve().parent / "campaign_cases" / "episode_8778_power_excess.py"
+    spec = importlib.util.spec_from_file_location("episode_8778", path)
+    assert spec is not None and spec.loader is not None
+    case = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(case)
+    result = run_episode(case.SPEC, trace=case.TRACE, log=None, record=False)
+    assert all(v.held for v in result.verdicts), result.verdicts

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from sea_hil.config.laws import LAWS
 from sea_hil.config.loading import list_scenarios, load_config, load_scenario, scenario_from_mapping
 from sea_hil.config.scenario import FaultKind
 from sea_hil.control.controller import resolve_held
@@ -17,6 +18,9 @@ from sea_hil.rig.plant import Plant, PlantState, max_contact_stiffness
 from sea_hil.rig.world import World
 
 REQUIRED = {"paper-pull-release", "paper-pull-release-4rad", "free-release", "collision", "impulse"}
+
+#: the paper's law (eqs. 16-19): the shipped default is release-aware
+PAPER_LAW = LAWS["on"]
 
 
 @pytest.fixture(scope="module")
@@ -90,7 +94,7 @@ def test_free_release_starts_displaced_without_hand(rig):
     sc = load_scenario("free-release")
     with pytest.raises(ConfigError, match=r"initial_state\.held"):  # the rig cannot know the law
         World(sc.config).initial_state(rig)
-    config = load_config()
+    config = load_config(overrides=PAPER_LAW)  # the paper's law's hold (the release-aware law caps it)
     resolved = resolve_held(sc, config)
     w = World(resolved.config)
     s = w.initial_state(rig)

@@ -21,7 +21,7 @@ def test_defaults_accepted_with_margin():
 def test_naive_gains_rejected_with_radius_and_mode():
     cfg = load_config(overrides=["controller.torque_loop.kp=2.0", "controller.torque_loop.kd=0.01"])
     assert analyse(cfg).points[0].radius > 1.0
-    with pytest.raises(ConfigError, match=r"mode \|lambda\| 1\.\d+.*offending mode"):
+    with pytest.raises(ConfigError, match=r"operating point .*\|lambda\| 1\.\d+ >= .*sea-hil check-config"):
         SafetyController(cfg)
 
 

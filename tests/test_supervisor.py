@@ -4,15 +4,19 @@ from __future__ import annotations
 
 import pytest
 
+from sea_hil.config.laws import LAWS
 from sea_hil.config.loading import load_config
 from sea_hil.safety.supervisor import STOP_CATEGORY, Observation, Reason, State, Supervisor
 
 HEARTBEAT = 0.1
 
+#: the paper's law (eqs. 16-19): the shipped default is release-aware
+PAPER_LAW = LAWS["on"]
+
 
 @pytest.fixture()
 def config():
-    return load_config()
+    return load_config(overrides=PAPER_LAW)  # the paper's law: these tests are of its supervisor rules
 
 
 def running(config, overrides=()) -> Supervisor:

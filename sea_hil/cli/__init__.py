@@ -28,6 +28,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "check-config": ("sea_hil.cli.check_config",
                      "validate the configs and print the closed-loop stability margin"),
     "frames": ("sea_hil.cli.frames", "print one control cycle of protocol frames, byte by byte"),
+    "dbc": ("sea_hil.cli.dbc", "print (or copy with -o) the rig protocol's DBC file"),
     "inspect": ("sea_hil.cli.inspect", "summarise an MCAP log and check it is complete"),
     "recover": ("sea_hil.cli.recover", "rebuild a valid MCAP from a crashed run's .mcap.part"),
     "plot": ("sea_hil.cli.plot", "plot a log like the paper's Figs. 6-10"),

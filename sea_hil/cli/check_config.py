@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from sea_hil.cli.common import add_config_args, config_from_args
+from sea_hil.cli.common import SAFETY_OVERRIDES, add_config_args, config_from_args, hertz, overrides_from_args
 from sea_hil.cli.terminal import wrapped_printer
 from sea_hil.config.model import Config
 from sea_hil.control.impedance import nominal_damping
@@ -21,6 +21,10 @@ RENDERED_DAMPING_RANGE = (0.7, 1.3)
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
     add_config_args(parser)
+    parser.add_argument("--rate", type=hertz, help="control rate in Hz (overrides rig.control_rate, as run)")
+    parser.add_argument("--safety", choices=sorted(SAFETY_OVERRIDES), default=None,
+                        help="the law to check, as `sea-hil run --safety` (on, off, release-aware, "
+                             "dissipative)")
     parser.add_argument("--all-modes", action="store_true",
                         help="print every eigenvalue, not only the slowest 6")
 
@@ -29,7 +33,7 @@ def commanded_impedance(config: Config) -> tuple[float, float]:
     """(natural frequency Hz, damping ratio) of the nominal impedance K, D_bar on the load M."""
     imp = config.controller.impedance
     M = config.rig.plant.load_inertia
-    K = imp.nominal_stiffness_ratio * config.rig.plant.spring_stiffness
+    K = config.K_nominal
     D = nominal_damping(K, M, imp.damping_ratio)
     w = math.sqrt(K / M)
     return w / (2.0 * math.pi), D / (2.0 * math.sqrt(K * M)) if K > 0 else 1.0
@@ -48,6 +52,7 @@ def rendered_verdict(config: Config, report: StabilityReport) -> tuple[str, bool
 
 
 def run(args: argparse.Namespace) -> int:
+    args.overrides = overrides_from_args(args)
     config = config_from_args(args)  # ConfigError -> exit 2 in cli.main
     say = wrapped_printer()
     report = analyse(config)
@@ -92,8 +97,11 @@ def release_lines(config: Config) -> list[str]:
     law = safety.modulation.value
     if safety.modulation.name == "RELEASE_AWARE":
         cap = hold_torque_cap(config)
-        lines.append(f"modulation {law}: hold-torque cap {cap.torque:.3f} Nm (the reflex sees a release "
-                     f"within {cap.delay * 1e3:.1f} ms; the bound at the cap: {cap.bound_at_cap:.3f} W)")
+        lines.append(f"modulation {law}: hold-torque cap {cap.torque:.3f} Nm, the largest hold releasable "
+                     "within P_max when the release is seen only once the load has moved (the reflex "
+                     f"reacts {cap.delay * 1e3:.1f} ms after it; the bound at the cap: "
+                     f"{cap.bound_at_cap:.3f} W), below the {f.feasible_hold:.3f} Nm of a reaction at the "
+                     "next sample")
     elif math.isinf(f.law_hold):
         lines.append(f"modulation {law}: the hold torque is not limited (K_nominal x deflection)")
     else:

@@ -11,6 +11,7 @@ from typing import Any
 
 import yaml
 
+from sea_hil.config.laws import LAWS
 from sea_hil.config.loading import load_config, profile_overrides
 from sea_hil.config.model import Config
 from sea_hil.errors import ConfigError
@@ -101,9 +102,9 @@ def add_scenario_arg(parser: argparse.ArgumentParser, default: str | None = None
                         help="scenario name in configs/scenarios/ or a path to a scenario YAML")
 
 
-def add_bus_arg(parser: argparse.ArgumentParser, help_text: str) -> None:
+def add_bus_arg(parser: argparse.ArgumentParser, help_text: str, required: bool = False) -> None:
     """``--bus INTERFACE:CHANNEL`` (split at the first colon) and repeatable ``--bus-option K=V``."""
-    parser.add_argument("--bus", default=None, metavar="INTERFACE:CHANNEL", help=help_text)
+    parser.add_argument("--bus", default=None, metavar="INTERFACE:CHANNEL", help=help_text, required=required)
     parser.add_argument("--bus-option", dest="bus_options", action="append", default=[], metavar="KEY=VALUE",
                         help="a further can.Bus keyword argument, e.g. port=43200 (udp_multicast: every "
                              "group on one port reaches every listener on that port; a bench of its own "
@@ -119,6 +120,12 @@ def add_live_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--foxglove-decimate", type=int, default=1, metavar="N",
                         help="send every N-th per-cycle and frame message to the viewer (default 1; the "
                              "log file keeps all)")
+    parser.add_argument("--foxglove-wait", type=non_negative, default=0.0, metavar="S",
+                        help="wait up to S s for a viewer to subscribe before the run starts (default 0: "
+                             "do not wait; a late viewer still gets the bring-up's /log and supervisor "
+                             "messages)")
+    parser.add_argument("--foxglove-no-pace", dest="foxglove_pace", action="store_false",
+                        help="lockstep: do not slow the run to real time while a viewer watches")
 
 
 def live_from_args(args: argparse.Namespace) -> LiveSettings | None:
@@ -127,7 +134,9 @@ def live_from_args(args: argparse.Namespace) -> LiveSettings | None:
         return None
     try:
         host, port = parse_endpoint(args.foxglove)
-        return LiveSettings(port=port, host=host, decimate=args.foxglove_decimate)
+        return LiveSettings(port=port, host=host, decimate=args.foxglove_decimate,
+                            wait=getattr(args, "foxglove_wait", 0.0),
+                            pace=getattr(args, "foxglove_pace", True))
     except ValueError as exc:
         raise ConfigError("--foxglove", args.foxglove, str(exc)) from None
 
@@ -158,6 +167,20 @@ def parse_bus_options(options: Sequence[str]) -> dict[str, Any]:
         except yaml.YAMLError as exc:
             raise ConfigError("--bus-option", text, f"invalid value: {exc}") from None
     return out
+
+
+#: ``--safety NAME`` of run and check-config: the laws by name (the API's ``modulation=``)
+SAFETY_OVERRIDES = LAWS
+
+
+def overrides_from_args(args: argparse.Namespace) -> list[str]:
+    """``--rate`` and ``--safety`` as config overrides (applied after ``--set``)."""
+    extra = list(args.overrides)
+    if getattr(args, "rate", None) is not None:
+        extra.append(f"rig.control_rate={args.rate}")
+    if getattr(args, "safety", None):
+        extra += SAFETY_OVERRIDES[args.safety]
+    return extra
 
 
 def config_from_args(args: argparse.Namespace) -> Config:

@@ -29,27 +29,22 @@ from pathlib import Path
 from sea_hil.cli.campaign import add_arguments as campaign_arguments
 from sea_hil.cli.common import add_config_args, output_folder
 from sea_hil.cli.terminal import StatusLine, wrapped_printer
-from sea_hil.config.loading import load_config, load_scenario
-from sea_hil.control.stability import check_stability
+from sea_hil.config.loading import load_config
 from sea_hil.errors import ConfigError
 from sea_hil.experiments import envelope as env_mod
+from sea_hil.experiments import paper_run
 from sea_hil.experiments.paper import (
-    CASES,
     SHORT_DURATION,
-    EnvelopeReport,
-    RunReport,
-    analyse,
-    case_title,
     claims,
     failed,
     settings_line,
-    write_report,
 )
+from sea_hil.experiments.paper_report import EnvelopeReport, write_report
 from sea_hil.host.driver import Driver
 from sea_hil.host.signals import stop_on_signals
 from sea_hil.log.writer import rename_no_overwrite
 from sea_hil.resources import CONFIG_DIR, layout_path
-from sea_hil.session import RunOptions, run_session
+from sea_hil.session import RunResult
 
 EXIT_CLAIM_FAILED = 1
 
@@ -240,8 +235,6 @@ def run(args: argparse.Namespace) -> int:
 
 def run_paper(args: argparse.Namespace) -> int:
     """``sea-hil experiment paper``: the runs, their claims, the envelope, the report."""
-    from sea_hil.log.plot import plot_log
-
     out: Path = args.out or Path("runs") / f"paper-{datetime.now().strftime('%Y%m%d-%H%M%S')}"
     output_folder(out, "--out")
     overrides = list(args.overrides)
@@ -250,47 +243,37 @@ def run_paper(args: argparse.Namespace) -> int:
         note("sea-hil experiment: note: controller.safety.modulation is set per run by the experiment; "
              "the --set of it is replaced")
     # every run's configuration first: a bad --set (or an unstable gain set) fails before any run
-    configs = [load_config(args.config_dir, [*overrides, *case.run_overrides()]) for case in CASES]
-    for config in configs:
-        check_stability(config)
-    scenarios = [load_scenario(case.scenario, args.config_dir) for case in CASES]
-    titles = [case_title(case, config) for case, config in zip(CASES, configs, strict=True)]
+    planned = paper_run.plan(args.config_dir, overrides, bool(args.short))
+    titles = [p.title for p in planned]
     width = max(map(len, titles))
-    keys = [case.key for case in CASES]
     if not args.quiet:
-        note(f"sea-hil experiment paper: {settings_line(list(zip(keys, configs, strict=True)))}; overrides: "
-             + (" ".join(f"--set {o}" for o in overrides) if overrides else "none"))
-    runs: list[RunReport] = []
-    plan = list(zip(CASES, configs, scenarios, titles, strict=True))
+        note(f"sea-hil experiment paper: {settings_line([(p.case.key, p.config) for p in planned])}; "
+             "overrides: " + (" ".join(f"--set {o}" for o in overrides) if overrides else "none"))
     line = StatusLine()
-    for i, (case, config, scenario, title) in enumerate(plan, 1):
-        duration = SHORT_DURATION if args.short else scenario.duration
+    number = {p.case.key: i for i, p in enumerate(planned, 1)}
 
-        def progress(driver: Driver, i: int = i, title: str = title, duration: float = duration) -> None:
-            out_ = driver.last_output
-            t = out_.t if out_ is not None else 0.0
-            line.update(f"  run {i}/{len(CASES)} {title:<{width}}  t {t:6.2f} / {duration:.1f} s"
-                        f"  {driver.state.value}")
+    def progress(p: paper_run.Planned, driver: Driver) -> None:
+        out_ = driver.last_output
+        t = out_.t if out_ is not None else 0.0
+        line.update(f"  run {number[p.case.key]}/{len(planned)} {p.title:<{width}}  t {t:6.2f} / "
+                    f"{p.duration:.1f} s  {driver.state.value}")
 
-        with stop_on_signals() as request:
-            result = run_session(config, scenario, RunOptions(
-                duration=duration, lockstep=True, log_path=out / f"paper-{case.key}.mcap",
-                status=None if args.quiet else progress, stop=request))
-        if request.signal is not None:  # Ctrl-C / SIGTERM: this run's log is finished, no report
-            line.end()
-            print(f"sea-hil experiment: stopped by the operator during run '{case.key}' (log "
-                  f"{result.log_path}); no report", file=sys.stderr)
-            return 128 + request.signal
+    def done(p: paper_run.Planned, result: RunResult) -> None:
         if not args.quiet:
-            line.print(f"  run {i}/{len(CASES)} {title:<{width}}  done: {result.summary.cycles} cycles")
-        if not result.ok or result.log_path is None:
-            why = result.bringup_error or f"{result.summary.reason} {result.summary.reason_text}"
-            print(f"sea-hil experiment: run '{case.key}' ({title}) failed: {why}", file=sys.stderr)
-            return EXIT_CLAIM_FAILED
-        metrics = analyse(result.log_path, config, scenario)
-        figures = plot_log(result.log_path, out / f"figures-{case.key}")
-        runs.append(RunReport(case, config, scenario, metrics, result.log_path, result.summary.cycles,
-                              figures))
+            line.print(f"  run {number[p.case.key]}/{len(planned)} {p.title:<{width}}  done: "
+                       f"{result.summary.cycles} cycles")
+
+    ran = paper_run.run_cases(planned, out, progress=None if args.quiet else progress, done=done)
+    if ran.stopped_by is not None:  # Ctrl-C / SIGTERM: this run's log is finished, no report
+        line.end()
+        where = ran.last.log_path if ran.last is not None else None
+        print(f"sea-hil experiment: stopped by the operator during run "
+              f"'{planned[len(ran.runs)].case.key}' (log {where}); no report", file=sys.stderr)
+        return 128 + ran.stopped_by
+    if ran.failed:
+        print(f"sea-hil experiment: {ran.failed}", file=sys.stderr)
+        return EXIT_CLAIM_FAILED
+    runs = ran.runs
     by_key = {r.case.key: r for r in runs}
     verdicts = claims(by_key["off"].metrics, by_key["on"].metrics, by_key["on"].config)
     envelope: EnvelopeReport | None = None

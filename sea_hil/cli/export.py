@@ -13,10 +13,15 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("log", type=Path, help="MCAP log")
     parser.add_argument("output", type=Path,
                         help="output file (never the input): .asc (Vector), .blf (Vector), .log (can-utils) "
-                             f"or .csv (columns {', '.join(CSV_COLUMNS)}; id and data in hex)")
+                             "-- python-can's can.LogReader, Vector's tools, SavvyCAN and cantools read "
+                             f"these -- or .csv, sea-hil's table for spreadsheets and pandas (columns "
+                             f"{', '.join(CSV_COLUMNS)}; id and data in hex; not python-can's CSV layout, "
+                             "which has no direction)")
 
 
 def run(args: argparse.Namespace) -> int:
     n = export(args.log, args.output)
-    print(f"{args.output}: {n} frames")
+    note = (" (sea-hil's CSV table; for python-can's can.LogReader export .asc, .blf or .log)"
+            if args.output.suffix.lower() == ".csv" else "")
+    print(f"{args.output}: {n} frames{note}")
     return 0

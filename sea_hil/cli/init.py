@@ -20,12 +20,12 @@ def copy_configs(dest: Path, *, force: bool = False) -> list[Path]:
     """Copy every shipped config file into ``dest`` (keeping ``scenarios/``, ``profiles/``, ``foxglove/``)."""
     src = config_dir()
     if dest.exists() and not dest.is_dir():
-        raise ConfigError(str(dest), "<folder>", "exists and is not a folder")
+        raise ConfigError(str(dest), "", "exists and is not a folder")
     files = sorted(p for p in src.rglob("*") if p.is_file() and p.suffix in (".yaml", ".json"))
     targets = [dest / p.relative_to(src) for p in files]
     clash = [t for t in targets if t.exists()]
     if clash and not force:
-        raise ConfigError(str(dest), "<folder>", (
+        raise ConfigError(str(dest), "", (
             f"already holds {len(clash)} of the files (e.g. {clash[0].relative_to(dest)}); "
             "nothing was copied. Pass --force to replace them, or choose another folder"))
     for p, t in zip(files, targets, strict=True):

@@ -12,11 +12,15 @@ from sea_hil.log.plot import plot_log
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("log", type=Path, help="MCAP log")
-    parser.add_argument("-o", "--output", type=Path, default=Path("."), help="output directory")
+    parser.add_argument("-o", "--output", type=Path, default=Path("."),
+                        help="output directory, created if needed (default: the current folder)")
 
 
 def run(args: argparse.Namespace) -> int:
-    paths = plot_log(args.log, output_folder(args.output, "-o"))
+    if args.output.exists() and not args.output.is_dir():
+        output_folder(args.output, "-o")  # the error: a file, not a folder
+    # the log is read (and refused if bad) before the output folder exists
+    paths = plot_log(args.log, args.output)
     for p in paths:
         print(p)
     return 0

@@ -18,7 +18,7 @@ from sea_hil.log.replay import HARDWARE_FLAG, refusal, replay_frames
 def configure_parser(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("log", type=Path, help="MCAP log")
     add_bus_arg(parser, "bus to send on: udp_multicast:ff11::5ea (a host in another process hears it) "
-                        "or virtual:NAME; any other bus needs " + HARDWARE_FLAG)
+                        "or virtual:NAME; any other bus needs " + HARDWARE_FLAG, required=True)
     parser.add_argument("--speed", type=non_negative, default=1.0,
                         help="time scale: 1 = recorded timing, 2 = twice as fast, 0 = no waiting")
     parser.add_argument("--include-host-frames", action="store_true",

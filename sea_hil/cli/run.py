@@ -18,9 +18,9 @@ from datetime import datetime
 from pathlib import Path
 from typing import TextIO
 
-from sea_hil.api import MODULATIONS
 from sea_hil.cli import EXIT_BRINGUP, EXIT_OK, EXIT_SAFETY_STOP
 from sea_hil.cli.common import (
+    SAFETY_OVERRIDES,
     add_bus_arg,
     add_config_args,
     add_live_args,
@@ -31,6 +31,7 @@ from sea_hil.cli.common import (
     live_from_args,
     non_negative,
     output_file,
+    overrides_from_args,
     parse_bus,
     parse_bus_options,
     seconds,
@@ -48,8 +49,6 @@ from sea_hil.host.stats import RunSummary
 from sea_hil.resources import CONFIG_DIR
 from sea_hil.safety.supervisor import Reason
 from sea_hil.session import RunOptions, RunResult, run_session
-
-SAFETY_OVERRIDES = MODULATIONS  # --safety NAME: the API's modulation= presets
 
 
 def configure_parser(parser: argparse.ArgumentParser) -> None:
@@ -80,16 +79,6 @@ def configure_parser(parser: argparse.ArgumentParser) -> None:
                         help="SCHED_FIFO priority when permitted")
     parser.add_argument("--cpu", type=int, default=None, help="pin the control thread to this CPU")
     parser.add_argument("--quiet", action="store_true", help="no live status line")
-
-
-def overrides_from_args(args: argparse.Namespace) -> list[str]:
-    """``--rate`` and ``--safety`` as config overrides (applied after ``--set``)."""
-    extra = list(args.overrides)
-    if getattr(args, "rate", None) is not None:
-        extra.append(f"rig.control_rate={args.rate}")
-    if getattr(args, "safety", None):
-        extra += SAFETY_OVERRIDES[args.safety]
-    return extra
 
 
 def status_text(driver: Driver) -> str:
@@ -132,9 +121,12 @@ def describe_end(s: RunSummary) -> str:
     return f"{s.final_state} ({s.reason})" if s.reason else "did not run"
 
 
-def print_summary(result: RunResult, file: TextIO = sys.stdout) -> None:
-    """A summary table of the run (within :data:`COLUMNS` columns)."""
+def print_summary(result: RunResult, file: TextIO | None = None) -> None:
+    """A summary table of the run (within :data:`COLUMNS` columns) on ``file`` (default: stdout at
+    the time of the call)."""
+    file = sys.stdout if file is None else file
     s: RunSummary = result.summary
+    current = s.peaks.get("current", 0.0)  # A
     rows = [
         ("ended", describe_end(s)),
         ("reason", s.reason_text or "-"),
@@ -143,7 +135,9 @@ def print_summary(result: RunResult, file: TextIO = sys.stdout) -> None:
         ("peak E_p", f"{s.peaks.get('E_p', 0.0):.3f} J"),
         ("peak P_act", f"{s.peaks.get('P_act', 0.0):.3f} W"),
         ("peak |tau|", f"{s.peaks.get('tau', 0.0):.3f} Nm"),
-        ("peak |current|", f"{s.peaks.get('current', 0.0):.3f} A"),
+        ("peak |current|", f"{current:.3f} A" + (
+            f" = {current * result.torque_per_amp:.3f} Nm of motor torque (the spring's tau plus the "
+            "flywheel's acceleration)" if result.torque_per_amp > 0.0 else "")),
         ("missed feedback", f"{s.missed_feedback}"),
         ("rejected frames", ", ".join(f"{k} {v}" for k, v in s.rejected_frames.items()) or "0"),
     ]
@@ -223,6 +217,12 @@ def run(args: argparse.Namespace) -> int:
     print(textwrap.fill(f"sea-hil run: {scenario.name}, {where}, {mode}, {config.rig.control_rate:g} Hz, "
                         f"modulation {config.controller.safety.modulation.value}", COLUMNS,
                         subsequent_indent="    "), file=sys.stderr)
+    if bus is not None:
+        print(textwrap.fill(
+            f"note: on a bus the rig's world (the load, a hand, a wall, injected faults) is the rig's own; "
+            f"this run's scenario {scenario.name!r} gives the duration and the reference. A virtual rig "
+            f"serving another scenario runs another experiment: start it with `sea-hil sim --scenario "
+            f"{scenario.name}`", COLUMNS, subsequent_indent="    "), file=sys.stderr)
     feasibility = release_feasibility(config)
     if feasibility.infeasible_hold:
         print(textwrap.fill(

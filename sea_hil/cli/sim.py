@@ -45,6 +45,8 @@ from sea_hil.rig.plant import Truth
 from sea_hil.rig.virtual_rig import VirtualRig
 
 DEFAULT_SCENARIO = "free-release"
+#: python-can interfaces that carry frames between processes without a CAN controller's timing
+DEVELOPMENT_INTERFACES = frozenset({"udp_multicast", "remote", "virtual"})
 STATUS_INTERVAL = 0.25  # s between status-line updates
 
 
@@ -80,9 +82,8 @@ def run(args: argparse.Namespace) -> int:
         spec = parse_bus(args.bus, args.bus_options)
     elif bus_config.interface == "virtual":
         spec = parse_bus(bus_config.development_bus, args.bus_options)
-        note = (f"rig.yaml's bus is 'virtual' (process-local, no other process could reach it): "
-                f"serving bus.development_bus; connect with `sea-hil run --bus {bus_config.development_bus}"
-                + "".join(f" --bus-option {o}" for o in args.bus_options) + "`")
+        note = ("rig.yaml's bus is 'virtual' (process-local, no other process could reach it): "
+                "serving bus.development_bus")
     else:
         spec = BusSpec(bus_config.interface, bus_config.channel, parse_bus_options(args.bus_options))
     line = StatusLine(sys.stdout)
@@ -117,6 +118,7 @@ def run(args: argparse.Namespace) -> int:
     line.print(f"sea-hil sim: scenario {scenario.name!r} on {spec} "
                f"({'lockstep' if args.lockstep else 'real time'}), axis {bus_config.axis}; it starts "
                "at a host's first Sync; Ctrl-C to stop")
+    line.print(f"sea-hil sim: connect with `{connect_hint(spec, args, scenario.name)}`")
     t_end = None if args.duration is None else time.monotonic() + args.duration
     with contextlib.ExitStack() as cleanup:
         request = cleanup.enter_context(stop_on_signals())  # SIGINT / SIGTERM: stop, tidy up, exit 0
@@ -129,7 +131,19 @@ def run(args: argparse.Namespace) -> int:
     if rig.failure is not None:
         raise RigError(f"the firmware thread failed: {rig.failure!r} (amplifier off, bus closed)")
     line.print("sea-hil sim: stopped (amplifier off, bus closed)")
-    return 0
+    return 0 if request.signal is None else 128 + request.signal  # 130 SIGINT, 143 SIGTERM
+
+
+def connect_hint(spec: BusSpec, args: argparse.Namespace, scenario: str) -> str:
+    """The host command that matches this rig: its bus, the development profile where the bus is a
+    development bus (its timing is not a CAN bus's), the same scenario and the same law."""
+    parts = ["sea-hil run", f"--bus {spec.interface}:{spec.channel}"]
+    parts += [f"--bus-option {o}" for o in args.bus_options]
+    if spec.interface in DEVELOPMENT_INTERFACES:
+        parts.append("--profile development-bus")
+    parts += [f"--profile {p}" for p in getattr(args, "profiles", []) if p != "development-bus"]
+    parts.append(f"--scenario {scenario}")
+    return " ".join(parts)
 
 
 def _serve(rig: VirtualRig, args: argparse.Namespace, line: StatusLine, stop: threading.Event,

@@ -32,15 +32,16 @@ class StatusLine:
         self._lock = threading.Lock()
 
     def update(self, text: str) -> None:
-        """The current status: redrawn on a terminal, else printed every few seconds."""
-        text = text[:COLUMNS]
+        """The current status: redrawn on a terminal (cut to its width), else printed whole (wrapped)
+        every few seconds."""
         with self._lock:
             if self.tty:
-                self.stream.write("\r" + text.ljust(COLUMNS))
+                self.stream.write("\r" + text[:COLUMNS].ljust(COLUMNS))
                 self._drawn = True
-            elif time.monotonic() >= self._next_plain:
+            elif time.monotonic() >= self._next_plain:  # whole, wrapped: a log file keeps all of it
                 self._next_plain = time.monotonic() + PLAIN_STATUS_INTERVAL
-                self.stream.write(text + "\n")
+                self.stream.write("\n".join(textwrap.wrap(text, COLUMNS, subsequent_indent="    ",
+                                                           break_on_hyphens=False) or [""]) + "\n")
             self.stream.flush()
 
     def print(self, text: str) -> None:

@@ -51,16 +51,16 @@ def read_yaml(path: Path) -> Any:
         with open(path, encoding="utf-8") as f:
             return yaml.load(f, Loader=_UniqueKeyLoader)
     except FileNotFoundError:
-        raise ConfigError(str(path), "<file>", "file not found") from None
+        raise ConfigError(str(path), "", "file not found") from None
     except IsADirectoryError:
-        raise ConfigError(str(path), "<file>", "is a folder, not a YAML file") from None
+        raise ConfigError(str(path), "", "is a folder, not a YAML file") from None
     except UnicodeDecodeError as exc:
         raise ConfigError(str(path), "<file>",
                           f"not UTF-8 text (byte {exc.start}): not a YAML file") from None
     except yaml.YAMLError as exc:
-        raise ConfigError(str(path), "<file>", f"invalid YAML: {exc}") from None
+        raise ConfigError(str(path), "", f"invalid YAML: {exc}") from None
     except OSError as exc:
-        raise ConfigError(str(path), "<file>", f"cannot be read: {exc.strerror or exc}") from None
+        raise ConfigError(str(path), "", f"cannot be read: {exc.strerror or exc}") from None
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:
@@ -109,7 +109,7 @@ def load_config(
         source = str(config_dir / f"{name}.yaml")
         touched = [o for o in overrides if o.split(".", 1)[0] == name]
         if touched:
-            source += f" (with --set {' '.join(touched)})"
+            source += f" (with {' '.join(touched)})"  # --set on the command line, overrides= in the API
         parts[name] = from_mapping(cls, raw[name], source)
     return Config(**parts)
 
@@ -129,7 +129,7 @@ def _named_file(what: str, folder: str, name_or_path: str, config_dir: Path | st
     if path.is_file():
         return path
     available = sorted(p.stem for p in (Path(config_dir) / folder).glob("*.yaml"))
-    raise ConfigError(str(name_or_path), "<file>", (
+    raise ConfigError(str(name_or_path), "", (
         f"no {what} {name_or_path!r}: neither {candidate} nor a file of that path exists; "
         f"available: {', '.join(available) or 'none'}"))
 

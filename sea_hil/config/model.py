@@ -412,3 +412,9 @@ class Config:
     rig: RigConfig
     controller: ControllerConfig
     supervisor: SupervisorConfig
+
+    @property
+    def K_nominal(self) -> float:
+        """The nominal rendered stiffness, ``impedance.nominal_stiffness_ratio x k`` (Nm/rad): the
+        one place it is computed."""
+        return self.controller.impedance.nominal_stiffness_ratio * self.rig.plant.spring_stiffness

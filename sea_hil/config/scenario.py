@@ -187,7 +187,7 @@ class EncoderChannel(enum.Enum):
 
 
 class HeartbeatState(enum.Enum):
-    """A node state a ``heartbeat`` injection reports (names of sea_hil.protocol.NodeState)."""
+    """A node state a ``heartbeat`` injection reports (names of sea_hil.protocol.frames.NodeState)."""
 
     UNCHANGED = "unchanged"
     BOOT = "boot"
@@ -197,7 +197,7 @@ class HeartbeatState(enum.Enum):
 
 
 class AmplifierFaultCause(enum.Enum):
-    """Causes an amplifier can latch by injection (names of sea_hil.protocol.AmpFault)."""
+    """Causes an amplifier can latch by injection (names of sea_hil.protocol.frames.AmpFault)."""
 
     INTERNAL = "internal"
     OVERCURRENT = "overcurrent"

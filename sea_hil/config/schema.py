@@ -90,6 +90,8 @@ def _convert(tp: Any, value: Any, meta: typing.Mapping[str, Any], source: str, k
         allowed = [m.value for m in tp]
         if isinstance(value, bool) and {"on", "off"} <= set(allowed):
             value = "on" if value else "off"  # YAML 1.1 reads bare on/off as booleans
+        if isinstance(value, str) and value not in allowed and value.replace("-", "_") in allowed:
+            value = value.replace("-", "_")  # the command line's spelling: release-aware
         if value not in allowed:
             raise ConfigError(source, key, f"{value!r} is not one of {allowed}")
         return tp(value)

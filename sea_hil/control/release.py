@@ -226,7 +226,7 @@ def release_feasibility(config: Config) -> Feasibility:
     delay = rig.period + rig.bus.command_latency
     p_max = safety.power_max
     feasible = largest_feasible_hold(model, p_max, delay) if p_max > 0.0 else 0.0
-    K_nom = config.controller.impedance.nominal_stiffness_ratio * rig.plant.spring_stiffness
+    K_nom = config.K_nominal
     if safety.modulation is SafetyMode.OFF:
         hold = math.inf
     elif safety.modulation is SafetyMode.RELEASE_AWARE:

@@ -13,7 +13,7 @@ Linear model, one control period ``h = 1 / rig.control_rate``, state at the samp
 * estimator: the real one (:func:`~sea_hil.control.estimator.make_estimator`: the Kalman filter
   on the SEA model, or backward difference + low-pass with optional higher derivatives), linear in
   its memory, the sample and the previous command (the Kalman filter's input);
-* control law: the real :meth:`~sea_hil.torque_control.TorqueController.command` for fixed K, D
+* control law: the real :meth:`~sea_hil.control.torque_loop.TorqueController.command` for fixed K, D
   in regulation, unclamped.
 
 Both maps are read off the production code by unit perturbations (they are linear), so the model
@@ -21,7 +21,7 @@ cannot drift from the implementation.  Encoder quantisation and amplifier satura
 
 Operating points: the nominal impedance, and for the modulated modes the extremes the
 modulation can command: K -> 0 (17) and D -> D_max = E_max K_nominal / (2 P_max), the largest D
-that (19) can produce (see :func:`sea_hil.impedance.max_modulated_damping`), the dissipative
+that (19) can produce (see :func:`sea_hil.control.impedance.max_modulated_damping`), the dissipative
 mode and the category-1 stop (K = 0, ``supervisor.category1_damping``).  Every point is
 enforced: the modulation really commands its extremes (briefly, just after a release), so the
 gains must be stable with margin there too.  A frozen-(K, D) test is necessary, not sufficient,
@@ -350,7 +350,7 @@ def operating_points(config: Config) -> list[tuple[str, float, float]]:
     rig, ctrl, sup = config.rig, config.controller, config.supervisor
     M = rig.plant.load_inertia
     zeta = ctrl.impedance.damping_ratio
-    K_nom = ctrl.impedance.nominal_stiffness_ratio * rig.plant.spring_stiffness
+    K_nom = config.K_nominal
     D_nom = nominal_damping(K_nom, M, zeta)
     safety = ctrl.safety
     points = [("nominal", K_nom, D_nom)]
@@ -463,16 +463,18 @@ def check_stability(config: Config) -> StabilityReport:
             else:
                 bound = (f"has damping ratio {m.damping:.3f} < stability_min_damping {p.min_damping:g} "
                          "(a lightly damped loop mode)")
-            values = (f"kp={ctrl.torque_loop.kp}, kd={ctrl.torque_loop.kd}, "
-                      f"velocity_cutoff={ctrl.estimator.velocity_cutoff} Hz, "
-                      f"higher_derivatives={ctrl.torque_loop.higher_derivatives}, "
-                      f"load_acceleration={ctrl.torque_loop.load_acceleration.value}, "
-                      f"observer_bandwidth={ctrl.estimator.observer_bandwidth} Hz, "
-                      f"control_rate={config.rig.control_rate} Hz")
-            raise ConfigError("controller.yaml", "/".join(GAIN_KEYS[:7]), (
-                f"closed loop not stable with margin at {report.rate:g} Hz at operating point "
-                f"'{p.name}' (K = {p.K:.4g} Nm/rad, D = {p.D:.4g} Nm s/rad, command latency "
-                f"{p.latency * 1e3:.2f} ms): mode |lambda| {m.magnitude:.4f} {bound}; offending mode "
-                f"{describe_mode(m)}; gains {values}. "
-                "Run `sea-hil check-config` for all modes"))
+            est = ctrl.estimator
+            estimator = (f"estimator {est.kind.value}" if est.kind.value == "kalman" else
+                         f"estimator {est.kind.value} (velocity_cutoff {est.velocity_cutoff:g} Hz, "
+                         f"observer_bandwidth {est.observer_bandwidth:g} Hz)")
+            raise ConfigError("stability check", f"operating point '{p.name}'", (
+                f"closed loop not stable with margin at {report.rate:g} Hz and a command latency of "
+                f"{p.latency * 1e3:.2f} ms (K = {p.K:.4g} Nm/rad, D = {p.D:.4g} Nm s/rad): a "
+                f"{m.frequency:.1f} Hz {'rendered' if m.rendered else m.group} mode, |lambda| "
+                f"{m.magnitude:.4f} {bound}. It depends on rig.control_rate ({config.rig.control_rate:g} Hz, "
+                f"or --rate), rig.bus.command_latency ({config.rig.bus.command_latency * 1e3:g} ms) and "
+                f"controller.yaml's torque_loop (kp {ctrl.torque_loop.kp:g}, kd {ctrl.torque_loop.kd:g}, "
+                f"load_acceleration {ctrl.torque_loop.load_acceleration.value}) and {estimator}. "
+                "`sea-hil check-config` with the same --config-dir, --rate, --safety and --set shows "
+                "every operating point"))
     return report

@@ -104,7 +104,7 @@ def quantisation_floor(truth: Sequence[Truth], config: Config, releases: Sequenc
     rig, ctrl = config.rig, config.controller
     scale = EncoderScale.from_rig(rig)
     k = rig.plant.spring_stiffness
-    K = ctrl.impedance.nominal_stiffness_ratio * k
+    K = config.K_nominal
     kp, s = ctrl.torque_loop.kp, ctrl.torque_loop.feedforward_scale
     noise = rig.encoders.noise_counts
     rng = random.Random(rig.encoders.noise_seed)

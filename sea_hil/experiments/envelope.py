@@ -60,10 +60,12 @@ from typing import Any
 
 import numpy as np
 
+from sea_hil.config.laws import LAWS as ALL_LAWS
 from sea_hil.config.loading import load_config, scenario_from_mapping
 from sea_hil.config.model import Config
 from sea_hil.config.scenario import Scenario
 from sea_hil.control.controller import ControlOutput
+from sea_hil.control.release import release_feasibility
 from sea_hil.control.stability import check_stability
 from sea_hil.errors import SeaHilError
 from sea_hil.host.signals import StopRequest
@@ -72,13 +74,10 @@ from sea_hil.rig.plant import Truth, max_contact_damping, max_contact_stiffness
 from sea_hil.safety.release_bound import ReleaseModel, largest_feasible_hold, release_bound
 from sea_hil.session import RunOptions, run_session
 
-#: law name -> the ``--set`` overrides that select it (applied after the user's own).  A law whose
-#: configuration is refused (unknown value, unstable gains) is reported as not available.
-LAWS: dict[str, tuple[str, ...]] = {
-    "off": ("controller.safety.modulation=off",),
-    "on": ("controller.safety.modulation=on",),
-    "release-aware": ("controller.safety.modulation=release_aware",),
-}
+#: the laws the envelope sweeps (sea_hil.config.laws), by name -> their overrides (applied after
+#: the user's own).  A law whose configuration is refused (unknown value, unstable gains) is
+#: reported as not available.
+LAWS: dict[str, tuple[str, ...]] = {name: ALL_LAWS[name] for name in ("off", "on", "release-aware")}
 
 #: "Above a limit" means above it by more than float round-off.
 ABOVE = 1.0 + 1e-9
@@ -126,7 +125,7 @@ QUICK = SweepSettings(points=8, phases=2)
 
 def nominal_stiffness(config: Config) -> float:
     """``K_nominal = nominal_stiffness_ratio * k`` (Nm/rad)."""
-    return config.controller.impedance.nominal_stiffness_ratio * config.rig.plant.spring_stiffness
+    return config.K_nominal
 
 
 def switching_deflection(config: Config) -> float:
@@ -387,7 +386,8 @@ class Envelope:
     period: float  # s
     delay: float  # s, the bound's reaction delay (one period)
     torque_max: float  # Nm at the flywheel
-    largest_feasible_hold: float  # Nm: above it no law can keep the peak <= P_max (delay d)
+    largest_feasible_hold: float  # Nm: above it no law can keep the peak <= P_max (reaction below)
+    reaction: float  # s, the quickest reaction of any law: the next sample + the command latency
     hand: tuple[float, float]  # Nm/rad, Nm s/rad
     results: list[PointResult] = field(default_factory=list)
     jobs: int = 1
@@ -443,11 +443,14 @@ def run_envelope(config_dir: Path | str = CONFIG_DIR, overrides: Sequence[str] =
     targets = sweep_points(q_s, settings)
     model = ReleaseModel.from_rig(base.rig)
     p_max = base.controller.safety.power_max
+    # the quickest reaction any law can have: the next sample plus the command latency (the figure
+    # check-config prints; release_feasibility)
+    quickest = release_feasibility(base).delay
     env = Envelope(
         settings=settings, config_dir=str(config_dir), overrides=list(overrides), laws=status,
         targets=targets, q_s=q_s, K_nominal=nominal_stiffness(base), E_max=base.controller.safety.energy_max,
         P_max=p_max, period=base.rig.period, delay=base.rig.period, torque_max=model.torque_max,
-        largest_feasible_hold=largest_feasible_hold(model, p_max, base.rig.period),
+        largest_feasible_hold=largest_feasible_hold(model, p_max, quickest), reaction=quickest,
         hand=_hand(base, settings), command=command)
     tasks = [_Task(s.name, s.overrides, str(config_dir), tuple(overrides), q, settings)
              for s in status if s.available for q in targets]
@@ -608,8 +611,9 @@ def write_markdown(env: Envelope, path: Path, figure: Path | None = None) -> Pat
         "q_s = sqrt(2 E_max / K_nominal) = "
         f"{env.q_s:.4f} rad (hold torque sqrt(2 E_max K_nominal) = "
         f"{math.sqrt(2 * env.E_max * env.K_nominal):.4f} Nm). Motor torque at the flywheel up to "
-        f"{env.torque_max:.4g} Nm; the largest hold any law can release within P_max with a "
-        f"{env.delay * 1e3:g} ms delay: {env.largest_feasible_hold:.4f} Nm.",
+        f"{env.torque_max:.4g} Nm; the largest hold any law can release within P_max, reacting "
+        f"with full torque at the next sample plus the command latency ({env.reaction * 1e3:g} ms; "
+        f"`sea-hil check-config` prints the same figure): {env.largest_feasible_hold:.4f} Nm.",
         "",
         "## Terms",
         "",

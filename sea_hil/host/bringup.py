@@ -163,8 +163,13 @@ class BringUp:
         rejected for its counter) are retried with the next counters until the timeout.
         """
         when = f"during {during}" if during else "from before this run"
-        self.event("WARNING", f"amplifier has latched faults {status.faults!r} {when}; "
-                              "sending FaultReset as part of bring-up")
+        if not during and status.faults & ~AmpFault.HOST_HEARTBEAT_LOST == AmpFault.NONE:
+            # the previous host's run ended and its heartbeat stopped: how every reconnect begins
+            self.event("INFO", "amplifier reports the previous host gone (HOST_HEARTBEAT_LOST latched "
+                               "after its run); sending FaultReset as part of bring-up")
+        else:
+            self.event("WARNING", f"amplifier has latched faults {status.faults!r} {when}; "
+                                  "sending FaultReset as part of bring-up")
         results: list[AckResult] = []
 
         def resend() -> None:

@@ -21,6 +21,8 @@ from sea_hil.errors import BusError
 
 #: interfaces that take no bit rate (they are not CAN controllers)
 NO_BITRATE = frozenset({"virtual", "remote", "udp_multicast"})
+#: interfaces that come from a package of their own, and the sea-hil extra that installs it
+EXTRAS = {"remote": ": it comes with python-can-remote, `pip install 'sea-hil[remote]'`"}
 
 
 @dataclass(frozen=True)
@@ -55,9 +57,15 @@ def open_bus(interface: str, channel: str, bitrate: int | None = None, **kwargs:
         if exc.errno in (errno.ENODEV, errno.ENXIO):
             raise BusError(f"{where}: no such CAN interface (is it up? `ip link show {channel}`)") from None
         raise BusError(f"{where}: cannot open the bus: {exc.strerror or exc}") from None
-    except (can.CanError, ValueError, ImportError) as exc:
+    except Exception as exc:  # an adapter's driver may raise anything (kvaser: NameError)
         text = str(exc).strip() or type(exc).__name__
         if "unknown interface" in text.lower() or "not implemented" in text.lower():
             known = ", ".join(sorted(can.VALID_INTERFACES))
-            raise BusError(f"{where}: python-can has no interface {interface!r} (known: {known})") from None
+            hint = EXTRAS.get(interface, "")
+            raise BusError(f"{where}: python-can has no interface {interface!r}{hint} "
+                           f"(known: {known})") from None
+        if not isinstance(exc, can.CanError | ValueError | ImportError):
+            # a vendor interface whose native library is missing fails inside python-can
+            text = (f"{type(exc).__name__}: {text} (python-can's {interface!r} interface needs the "
+                    "adapter's driver library installed; see python-can's documentation of it)")
         raise BusError(f"{where}: cannot open the bus: {text}") from None

@@ -69,15 +69,32 @@ class LockstepClock:
         self.epoch_ns = int(epoch_ns)
         self.perf = perf
         self.on_advance: list[Callable[[], object]] = []
+        #: while this returns True, simulated time runs no faster than real time (a viewer watches)
+        self.pace_while: Callable[[], bool] | None = None
+        self._paced_from: tuple[float, float] | None = None  # (simulated s, monotonic s) pacing began
 
     def now(self) -> float:
         return self._t
 
     def sleep_until(self, t: float) -> None:
         if t > self._t:
+            if self.pace_while is not None and self.pace_while():
+                self._pace(t)
+            else:
+                self._paced_from = None
             self._t = t
         for hook in self.on_advance:
             hook()
+
+    def _pace(self, t: float) -> None:
+        """Real time from the moment pacing began: simulated ``t`` is reached no sooner than
+        ``t - t_begin`` s of wall time after it (a viewer follows a lockstep run as it happens)."""
+        if self._paced_from is None:
+            self._paced_from = (self._t, time.monotonic())
+        t0, wall0 = self._paced_from
+        wait = wall0 + (t - t0) - time.monotonic()
+        if wait > 0.0:
+            time.sleep(wait)
 
     def wall_ns(self) -> int:
         """Log time in ns since the Unix epoch: ``epoch_ns`` + simulated time."""

@@ -289,6 +289,9 @@ class Driver:
             self.transport.heartbeat()
             if self.stall is not None:
                 self.stall.feed()
+        # the state once more at the observation's end: a viewer draws the final state (SAFE) over
+        # the observation, not as a point at the log's edge
+        self._log_supervisor(False)
 
     def _on_stall(self, age: float) -> None:
         if self.logger is not None:

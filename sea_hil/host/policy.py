@@ -3,7 +3,7 @@
 :class:`PolicyRunner` is the shell around ``policy(state, t)`` (docs/api.md).  Per cycle it
 builds the immutable :class:`~sea_hil.control.command.RigState`, calls the policy, measures the
 call with ``perf_counter`` and checks the return value
-(:func:`~sea_hil.control.command.check_request`).  It answers the cycle with the request to
+(:func:`~sea_hil.control.command.freeze_request`).  It answers the cycle with the request to
 use and what the supervisor must hear:
 
 * a valid request within the time budget (``supervisor.policy.budget`` x period): used;

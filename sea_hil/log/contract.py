@@ -37,7 +37,7 @@ DECODED_PREFIX = "/can/decoded/"
 
 # ------------------------------------------------------------------- schema helpers
 #
-# Every schema stays within what the Foxglove/Lichtblick viewer parses (sea_hil.foxglove_rules):
+# Every schema stays within what the Foxglove/Lichtblick viewer parses (sea_hil.log.viewer_rules):
 # one scalar ``type`` per field, never a type list.  Non-finite numbers are written as null; the
 # fields where that can happen say "May be null" in their description.
 
@@ -184,7 +184,7 @@ TOPICS: dict[str, TopicSpec] = {
         "sea_hil.Supervisor", "supervisor state, on every change and at 1 Hz", {
             "t": _T,
             "state": _f(_STR, "supervisor state (INIT..SAFE)"),
-            "reason_code": _f(_INT, "reason code (sea_hil.supervisor.Reason)"),
+            "reason_code": _f(_INT, "reason code (sea_hil.safety.supervisor.Reason)"),
             "reason": _f(_STR, "reason name, e.g. END_OF_RUN"),
             "reason_text": _f(_STR, "why the supervisor is in this state"),
             "stop_category": _f(_INT, "IEC 60204-1 stop category (0 or 1) of the stop in progress",

@@ -11,18 +11,28 @@ subscribed).  The server binds 127.0.0.1 unless a host is given, speaks the subp
 ``foxglove.sdk.v1``, and advertises the Time capability: it broadcasts the log time, so a
 lockstep run (faster than real time) can be followed too.  ``decimate`` N sends every N-th
 message of the per-cycle and frame topics to the viewer (the file always keeps all of them).
+
+A viewer that connects late still sees how the run began: the rare topics (``/log``,
+``/safety/supervisor``: bring-up, every state change) are kept (the last :data:`KEPT` of each) and
+sent again when a channel gets its first subscriber.  :attr:`LiveView.watched` says whether any
+viewer subscribes (``sea-hil run --foxglove-wait S`` waits for one before bring-up; a lockstep run
+is paced to real time while one watches, so that it can be followed).
 """
 
 from __future__ import annotations
 
+import collections
+import threading
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 DEFAULT_HOST = "127.0.0.1"
 #: topics that are never decimated (rare, and each one matters)
 ALWAYS_SENT = frozenset({"/log", "/safety/supervisor"})
 #: the server time is broadcast at most this often, in log time (ns)
 TIME_BROADCAST_NS = 50_000_000
+#: messages of each ALWAYS_SENT topic kept for a viewer that subscribes late
+KEPT = 2000
 
 
 @dataclass(frozen=True)
@@ -32,12 +42,16 @@ class LiveSettings:
     port: int
     host: str = DEFAULT_HOST
     decimate: int = 1
+    wait: float = 0.0  # s to wait for a viewer to subscribe before the run starts (0: do not wait)
+    pace: bool = True  # lockstep: run at most as fast as real time while a viewer watches
 
     def __post_init__(self) -> None:
         if not 0 <= self.port <= 65535:
             raise ValueError(f"live view port {self.port} out of range [0, 65535]")
         if self.decimate < 1:
             raise ValueError(f"live view decimation {self.decimate} must be >= 1")
+        if not (0.0 <= self.wait <= 3600.0):
+            raise ValueError(f"live view wait {self.wait} s out of range [0, 3600]")
 
 
 def parse_endpoint(text: str) -> tuple[str, int]:
@@ -64,12 +78,18 @@ class LiveView:
         self.settings = settings
         self._foxglove = foxglove
         self._context = foxglove.Context()
-        self._server = foxglove.start_server(name=name, host=settings.host, port=settings.port,
-                                             capabilities=[Capability.Time], context=self._context)
+        self._lock = threading.Lock()  # the server's listener thread and the writer's
+        #: set while at least one viewer subscribes to a channel
+        self.watched = threading.Event()
+        self._subscribers: dict[int, set[int]] = {}  # channel id -> client ids
+        self._kept: dict[str, collections.deque[tuple[bytes, int]]] = {}
         self._channels: dict[str, Any] = {}
         self._counts: dict[str, int] = {}
         self._next_time = 0
         self.sent = 0
+        self._server = foxglove.start_server(name=name, host=settings.host, port=settings.port,
+                                             capabilities=[Capability.Time], context=self._context,
+                                             server_listener=cast(Any, _Listener(self)))
 
     @property
     def port(self) -> int:
@@ -84,12 +104,18 @@ class LiveView:
     def publish(self, topic: str, schema_name: str, schema: dict[str, Any], data: bytes,
                 log_time_ns: int) -> None:
         """Send one JSON message (already serialised) to subscribed viewers."""
-        channel = self._channels.get(topic)
-        if channel is None:
-            channel = self._channels[topic] = self._foxglove.Channel(
-                topic, schema=self._foxglove.Schema(name=schema_name, encoding="jsonschema",
-                                                    data=_schema_bytes(schema)),
-                message_encoding="json", context=self._context)
+        with self._lock:
+            channel = self._channels.get(topic)
+            if channel is None:
+                channel = self._channels[topic] = self._foxglove.Channel(
+                    topic, schema=self._foxglove.Schema(name=schema_name, encoding="jsonschema",
+                                                        data=_schema_bytes(schema)),
+                    message_encoding="json", context=self._context)
+            if topic in ALWAYS_SENT:
+                kept = self._kept.get(topic)
+                if kept is None:
+                    kept = self._kept[topic] = collections.deque(maxlen=KEPT)
+                kept.append((data, log_time_ns))
         decimate = self.settings.decimate
         if decimate > 1 and topic not in ALWAYS_SENT:
             n = self._counts.get(topic, 0)
@@ -102,11 +128,47 @@ class LiveView:
             self._server.broadcast_time(log_time_ns)
             self._next_time = log_time_ns + TIME_BROADCAST_NS
 
+    def wait_for_viewer(self, timeout: float) -> bool:
+        """Wait up to ``timeout`` s for a viewer to subscribe; whether one does."""
+        return self.watched.wait(timeout)
+
+    def _subscribed(self, client: int, channel_id: int, topic: str) -> None:
+        """A viewer subscribed: the channel's first subscriber gets the kept messages again."""
+        with self._lock:
+            clients = self._subscribers.setdefault(channel_id, set())
+            first = not clients
+            clients.add(client)
+            self.watched.set()
+            channel = self._channels.get(topic)
+            kept = list(self._kept.get(topic, ())) if first else []
+        if channel is not None:
+            for data, log_time in kept:
+                channel.log(data, log_time=log_time)
+
+    def _unsubscribed(self, client: int, channel_id: int) -> None:
+        with self._lock:
+            self._subscribers.get(channel_id, set()).discard(client)
+            if not any(self._subscribers.values()):
+                self.watched.clear()
+
     def close(self) -> None:
         """Stop the server (connected viewers see the connection end)."""
         for channel in self._channels.values():
             channel.close()
         self._server.stop()
+
+
+class _Listener:
+    """The server's callbacks (foxglove.websocket.ServerListener): who subscribes to what."""
+
+    def __init__(self, view: LiveView) -> None:
+        self.view = view
+
+    def on_subscribe(self, client: Any, channel: Any) -> None:
+        self.view._subscribed(client.id, channel.id, channel.topic)
+
+    def on_unsubscribe(self, client: Any, channel: Any) -> None:
+        self.view._unsubscribed(client.id, channel.id)
 
 
 def _schema_bytes(schema: dict[str, Any]) -> bytes:

@@ -32,6 +32,7 @@ import collections
 import contextlib
 import os
 import pickle
+import queue
 import selectors
 import struct
 import subprocess
@@ -54,6 +55,8 @@ BATCH = 4096  # items per batch at most
 #: most this much simulated time besides the child's flush interval (a full batch can hold ~2 s)
 SHIP_LOG_INTERVAL_NS = 200_000_000
 PIPE_SIZE = 1 << 20  # bytes of the pipe to the writer process (where the system allows)
+#: s between the writer process's looks at whether a live viewer subscribes
+VIEWER_POLL = 0.05
 
 
 def _widen_pipe(stream: IO[bytes]) -> None:
@@ -73,8 +76,27 @@ def _write(stream: IO[bytes], data: bytes) -> None:
     stream.flush()
 
 
+_SEND_LOCK = threading.Lock()  # the child's main thread and its viewer watch share stdout
+
+
 def _send(stream: IO[bytes], obj: Any) -> None:
-    _write(stream, _pack(obj))
+    data = _pack(obj)
+    with _SEND_LOCK:
+        _write(stream, data)
+
+
+def _watch_viewers(writer: RecordWriter, out: IO[bytes], stop: threading.Event) -> None:
+    """The child's thread that tells the parent when viewers come and go (("watching", bool))."""
+    watched = writer.live_watched
+    if watched is None:
+        return
+    state = False
+    while not stop.wait(VIEWER_POLL):
+        now = watched.is_set()
+        if now != state:
+            state = now
+            with contextlib.suppress(OSError, ValueError):
+                _send(out, ("watching", now))
 
 
 def _recv(stream: IO[bytes]) -> Any:
@@ -102,6 +124,9 @@ def child_main() -> int:
         _send(out, ("failed", repr(exc)))
         return 1
     _send(out, ("ready", writer.live_url))
+    watch_stop = threading.Event()
+    threading.Thread(target=_watch_viewers, args=(writer, out, watch_stop), name="viewer-watch",
+                     daemon=True).start()
     orphaned = False
     try:
         while True:
@@ -125,6 +150,7 @@ def child_main() -> int:
         if orphaned:
             writer.event(writer.last_time, "ERROR", "host process died; log closed by the writer process",
                          "sea-hil.log")
+        watch_stop.set()
         final = writer.finish()
         _send(out, ("done", final, writer.written, writer.dropped, writer.flushed))
         return 0
@@ -160,6 +186,10 @@ class ProcessMcapLogger(QueueFront):
         self._process: subprocess.Popen[bytes] | None = None
         self._ready = False
         self._closed = False
+        #: set while a live viewer subscribes to a channel (the writer process says so)
+        self.viewer_watching = threading.Event()
+        self._answers: queue.Queue[tuple[Any, ...] | None] = queue.Queue()
+        self._reader: threading.Thread | None = None
 
     # -- hot path: append a tuple, nothing else
 
@@ -214,6 +244,11 @@ class ProcessMcapLogger(QueueFront):
     def _answer(self, timeout: float) -> tuple[Any, ...] | None:
         """The child's next answer, or None after ``timeout`` s or when it has gone."""
         assert self._process is not None and self._process.stdout is not None
+        if self._reader is not None:  # after "ready" the reader thread takes every message
+            try:
+                return self._answers.get(timeout=timeout)
+            except queue.Empty:
+                return None
         with selectors.DefaultSelector() as sel:
             sel.register(self._process.stdout, selectors.EVENT_READ)
             if not sel.select(timeout):
@@ -236,6 +271,33 @@ class ProcessMcapLogger(QueueFront):
             raise LogError(f"{self.path or 'live view'}: MCAP writer process did not start: {answer[1]}")
         self._ready = True
         self.live_url = answer[1]
+        self._reader = threading.Thread(target=self._read_answers, name="mcap-answers", daemon=True)
+        self._reader.start()
+
+    def _read_answers(self) -> None:
+        """Reader thread: viewer news sets :attr:`viewer_watching`, the rest queues as answers."""
+        assert self._process is not None and self._process.stdout is not None
+        while True:
+            try:
+                answer: tuple[Any, ...] = _recv(self._process.stdout)
+            except (EOFError, OSError, ValueError):
+                self._answers.put(None)
+                return
+            if answer[0] == "watching":
+                if answer[1]:
+                    self.viewer_watching.set()
+                else:
+                    self.viewer_watching.clear()
+            else:
+                self._answers.put(answer)
+
+    def wait_for_viewer(self, timeout: float) -> bool:
+        """Wait up to ``timeout`` s for a live viewer to subscribe; whether one does.  What is queued
+        goes to the writer first: a viewer subscribes to the channels it has been told of."""
+        self.wait_ready()
+        if self.backpressure and self._ship_error is None:
+            self._ship_queued()
+        return self.viewer_watching.wait(timeout)
 
     def _ship_queued(self) -> None:
         """Send the queued items to the child in batches (a failure is reported at close)."""

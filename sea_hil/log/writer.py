@@ -308,6 +308,11 @@ class RecordWriter:
         if not self.reproducible:
             self._wall_flush = time.monotonic() + s.flush_interval
 
+    @property
+    def live_watched(self) -> threading.Event | None:
+        """Set while a live viewer subscribes (None without a live view)."""
+        return self._live.watched if self._live is not None else None
+
     def finish(self) -> Path | None:
         """Write the stats and the summary, rename ``.part`` -> ``.mcap``, stop the live view."""
         self.report_drops()

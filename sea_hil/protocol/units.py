@@ -22,7 +22,7 @@ class EncoderScale:
 
     @classmethod
     def from_rig(cls, rig: Any) -> EncoderScale:
-        """Build from a :class:`sea_hil.config.RigConfig`."""
+        """Build from a :class:`sea_hil.config.model.RigConfig`."""
         return cls(rig.encoders.motor_counts_per_rev, rig.encoders.load_counts_per_rev,
                    rig.plant.belt_ratio)
 

@@ -329,10 +329,16 @@ class Amplifier:
     def _latch(self, bit: AmpFault, why: str, out: Reaction) -> None:
         if self.faults & bit:
             return
+        was_disabled = self.state is AmpState.DISABLED
         self.faults |= bit
         self.state = AmpState.FAULT
         self._power_off(out)
-        out.event("error", f"amplifier: FAULT {bit.name} ({why}); current off")
+        if bit is AmpFault.HOST_HEARTBEAT_LOST and was_disabled:
+            # torque was already off: the host ended its run and left, the normal way to go
+            out.event("info", f"amplifier: the host left ({why}, torque off): latched {bit.name} until "
+                              "the next host's bring-up resets it")
+        else:
+            out.event("error", f"amplifier: FAULT {bit.name} ({why}); current off")
         out.send(Emergency(Node.AMPLIFIER, ERROR_CODES[bit], self.faults, True))
 
     def _clear(self, bit: AmpFault, out: Reaction) -> None:

@@ -178,39 +178,41 @@ class FaultInjector:
         return None
 
 
+def _heartbeat_text(spec: FaultSpec, until: str) -> str:
+    what = [f"state {spec.state.value}"] if spec.state.value != "unchanged" else []
+    if spec.version_major >= 0:
+        what.append(f"protocol version {spec.version_major}")
+    return f"{spec.node.value} heartbeat reports {' and '.join(what)}, {until}"
+
+
+#: each fault kind's line for the event log, from its spec and "until ..." (one entry per kind;
+#: tests/test_rig_faults.py checks that every kind has one and docs/scenarios.md lists it)
+DESCRIPTIONS: dict[FaultKind, Callable[[FaultSpec, str], str]] = {
+    FaultKind.DROP: lambda s, until: (f"drop {s.node.value} frames, p = {s.probability}, seed {s.seed}, "
+                                      f"{until}"),
+    FaultKind.CORRUPT_CRC: lambda s, until: (f"corrupt_crc {s.node.value} frames, p = {s.probability}, "
+                                             f"seed {s.seed}, {until}"),
+    FaultKind.DELAY: lambda s, until: f"delay {s.node.value} frames by {s.delay} s, {until}",
+    FaultKind.FREEZE_COUNTER: lambda s, until: f"{s.node.value} alive counter frozen, {until}",
+    FaultKind.ENCODER_JUMP: lambda s, _until: f"{s.encoder.value} encoder jumps by {s.counts} counts",
+    FaultKind.ENCODER_STUCK: lambda s, until: f"{s.encoder.value} encoder stuck, {until}",
+    FaultKind.SILENT: lambda s, until: f"{s.node.value} silent (no frames at all), {until}",
+    FaultKind.AMPLIFIER_FAULT: lambda s, _until: f"amplifier fault {s.fault.value}",
+    FaultKind.BABBLE: lambda s, _until: (f"{s.node.value} babbles {s.count} frames of ID "
+                                         f"0x{s.frame_id:03X}"),
+    FaultKind.ERROR_FRAMES: lambda s, _until: f"{s.count} CAN error frames over {s.duration:g} s",
+    FaultKind.HEARTBEAT: _heartbeat_text,
+    FaultKind.DUPLICATE_NODE: lambda s, until: (f"a second {s.node.value} node answers with the same "
+                                                f"frame IDs, {until}"),
+    FaultKind.CLOCK_DRIFT: lambda s, until: f"the rig's clock runs {s.rate * 100:+.2f} % fast, {until}",
+    FaultKind.MOTOR_SIGN_FLIP: lambda _s, until: f"motor wired backwards (torque sign flipped), {until}",
+    FaultKind.TORQUE_CONSTANT: lambda s, until: f"motor torque constant x {s.factor:g}, {until}",
+    FaultKind.CURRENT_OFFSET: lambda s, until: f"current sensor reads {s.offset:+g} A off, {until}",
+    FaultKind.BROKEN_SPRING: lambda s, until: f"spring broken: stiffness x {s.factor:g}, {until}",
+}
+
+
 def describe(spec: FaultSpec) -> str:
-    """One line for the event log."""
-    k = spec.kind
+    """One line for the event log (:data:`DESCRIPTIONS`)."""
     until = f"until {spec.end:.3f} s" if math.isfinite(spec.end) else "until the end"
-    if k is FaultKind.DROP or k is FaultKind.CORRUPT_CRC:
-        return f"{k.value} {spec.node.value} frames, p = {spec.probability}, seed {spec.seed}, {until}"
-    if k is FaultKind.DELAY:
-        return f"delay {spec.node.value} frames by {spec.delay} s, {until}"
-    if k is FaultKind.ENCODER_JUMP:
-        return f"{spec.encoder.value} encoder jumps by {spec.counts} counts"
-    if k is FaultKind.ENCODER_STUCK:
-        return f"{spec.encoder.value} encoder stuck, {until}"
-    if k is FaultKind.AMPLIFIER_FAULT:
-        return f"amplifier fault {spec.fault.value}"
-    if k is FaultKind.BABBLE:
-        return f"{spec.node.value} babbles {spec.count} frames of ID 0x{spec.frame_id:03X}"
-    if k is FaultKind.ERROR_FRAMES:
-        return f"{spec.count} CAN error frames over {spec.duration:g} s"
-    if k is FaultKind.HEARTBEAT:
-        what = [f"state {spec.state.value}"] if spec.state.value != "unchanged" else []
-        if spec.version_major >= 0:
-            what.append(f"protocol version {spec.version_major}")
-        return f"{spec.node.value} heartbeat reports {' and '.join(what)}, {until}"
-    if k is FaultKind.DUPLICATE_NODE:
-        return f"a second {spec.node.value} node answers with the same frame IDs, {until}"
-    if k is FaultKind.CLOCK_DRIFT:
-        return f"the rig's clock runs {spec.rate * 100:+.2f} % fast, {until}"
-    if k is FaultKind.MOTOR_SIGN_FLIP:
-        return f"motor wired backwards (torque sign flipped), {until}"
-    if k is FaultKind.TORQUE_CONSTANT:
-        return f"motor torque constant x {spec.factor:g}, {until}"
-    if k is FaultKind.CURRENT_OFFSET:
-        return f"current sensor reads {spec.offset:+g} A off, {until}"
-    if k is FaultKind.BROKEN_SPRING:
-        return f"spring broken: stiffness x {spec.factor:g}, {until}"
-    return f"{k.value} {spec.node.value}, {until}"
+    return DESCRIPTIONS[spec.kind](spec, until)

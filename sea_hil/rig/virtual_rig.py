@@ -1,6 +1,6 @@
 """The virtual rig: encoder and amplifier firmware on a ``can.BusABC``, around :class:`Plant`.
 
-The two nodes speak only DBC frames through :class:`sea_hil.protocol.Codec` and behave as
+The two nodes speak only DBC frames through :class:`sea_hil.protocol.codec.Codec` and behave as
 ``firmware_protocol/PROTOCOL.md`` says. :class:`VirtualRig` wires the parts, each documented
 where it is implemented:
 
@@ -90,6 +90,9 @@ from sea_hil.rig.plant import EncoderModel, Plant, PlantState, Truth
 from sea_hil.rig.timing import HeartbeatTimer
 from sea_hil.rig.world import World
 
+#: s of scenario time a host's bring-up Syncs before its Configure: a restart within it is the same
+#: host's bring-up, not a new session (no "starts again" event)
+BRINGUP_SYNC_TIME = 0.1
 #: s, longest idle wait of the real-time firmware thread (injection starts are in plant time)
 MAX_IDLE = 0.005
 #: s, idle wait while a babble floods the bus (at the bus's frame rate)
@@ -144,6 +147,7 @@ class VirtualRig:
         #: host's accepted Configure (its bring-up) starts it again at the next Sync
         self.scenario_running = False
         self._armed = True  # the next Sync starts the scenario
+        self._enabled_since_start = False  # a host enabled the amplifier since the scenario started
         # real time
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
@@ -294,6 +298,7 @@ class VirtualRig:
     def _start_scenario(self) -> None:
         """t = 0: the world, the plant's initial state and the fault schedule start now."""
         again = self.scenario_running
+        ran = self.t  # s of scenario time before this start
         if again:  # a new session: the fault schedule from its start again
             self.injector = FaultInjector(self.scenario.faults, self.config.rig.bus.bitrate,
                                           on_event=self._event,
@@ -305,6 +310,9 @@ class VirtualRig:
         self._held_drive = 0.0
         self._rt_plant_clock = self.clock()
         self.scenario_running = True
+        if again and not self._enabled_since_start and ran <= BRINGUP_SYNC_TIME:
+            return  # the same host's bring-up (its first Syncs came before its Configure): no news
+        self._enabled_since_start = False
         self._event("info", f"scenario {self.scenario.name!r} " + (
             "starts again: a host configured the rig" if again else "starts: a host is syncing"))
 
@@ -350,6 +358,8 @@ class VirtualRig:
                 self._on_sync(sync, now)
             case AmpCommand() as cmd:
                 self._apply(self.amplifier.command(cmd, self._firmware_time(now)))
+                if self.amplifier.state is AmpState.ENABLED:
+                    self._enabled_since_start = True
             case Heartbeat(node=Node.HOST):
                 self.amplifier.host_heartbeat(self._firmware_time(now))
             case Configure() as c:
@@ -395,8 +405,12 @@ class VirtualRig:
         self.injector.update(self.t, now, self.faulty_bus.transmit)
         s = self.state
         fw_now = self._firmware_time(now)
+        host_was_there = not self.amplifier.faults & AmpFault.HOST_HEARTBEAT_LOST
         self._apply(self.amplifier.check(fw_now, theta_dot=s.theta_dot,
                                          current=s.current + self._sensor_offset()))
+        if host_was_there and self.amplifier.faults & AmpFault.HOST_HEARTBEAT_LOST:
+            # the host is gone: its frames' alive counters with it (the next host starts afresh)
+            self._rx.monitor.reset()
         self._heartbeats(fw_now)
         self.faulty_bus.flush(now)
 

@@ -111,7 +111,7 @@ class Observation(NamedTuple):
     (good CRC, new counter, SyncEcho of this Sync).  ``q``/``theta`` are the
     positions decoded from it (rad), ``tau`` the spring torque estimate (Nm).
     ``tau_m_applied`` is the mean motor torque over the period just ended (Nm), for the
-    momentum check of :mod:`sea_hil.plausibility`.  ``heartbeat_age`` is the longest time since
+    momentum check of :mod:`sea_hil.safety.plausibility`.  ``heartbeat_age`` is the longest time since
     a valid heartbeat over the watched nodes (s), with ``heartbeat_node`` naming it;
     ``node_problem`` what a node's heartbeat reported since bring-up that ends a run (BOOT, FAULT,
     another protocol version, a restart or a drifting clock; "" while none), ``duplicate_node``

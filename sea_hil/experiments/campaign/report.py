@@ -19,7 +19,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from sea_hil.experiments.campaign.episode import EpisodeResult
+from sea_hil.experiments.campaign.episode import SCALES, EpisodeResult
 from sea_hil.experiments.campaign.judge import GUARANTEES, Verdict
 from sea_hil.experiments.campaign.runner import Campaign
 
@@ -114,10 +114,12 @@ def write_report(campaign: Campaign, folder: Path, failures: list[dict[str, Any]
     if command:
         out += [f"`{command}`", ""]
     done = "interrupted" if campaign.interrupted else "all run"
+    longest_delay = max((r.spec.command_delay for r in campaign.results), default=0.0)  # s
     out += [f"{len(campaign.results)} episodes of {s.duration:g} s ({done}), "
             f"{campaign.wall_s:.0f} s on {campaign.jobs} job(s) ({campaign.executor}); laws "
             f"{', '.join(s.laws)}; rates {', '.join(f'{r} Hz ({w:.0%})' for r, w in s.rates)}; scenarios "
-            f"{', '.join(s.scenarios)}; rig variations k, M, B x0.8 .. x1.2, command delay 0 .. 0.5 ms.", "",
+            f"{', '.join(s.scenarios)}; rig variations k, M, B x{min(SCALES):g} .. x{max(SCALES):g}, "
+            f"command delay 0 .. {longest_delay * 1e3:g} ms (shares of rig.bus.command_latency).", "",
             "Each guarantee as docs/api.md states it, judged on the virtual rig's true state "
             "(sea_hil/experiments/campaign/judge.py):", ""]
     out += [f"* `{g}` ({', '.join(laws)}): {text}" for g, (text, laws) in GUARANTEES.items()]
