@@ -414,6 +414,27 @@ class CrossProcess:
                                  f"(observer error: {observer.error!r})\n{driver.output()}")
         return sum(1 for f in observer.snapshot() if is_enabled_command(f))
 
+    def start_running_driver(self, bus: str, observer: Observer, *args: str, attempts: int = 3) -> Proc:
+        """A driver whose control loop runs (:meth:`wait_running`); a driver that a busy machine's
+        timing stops first (the stop says so: :func:`machine_timing_stop`) is started again, at
+        most ``attempts`` times."""
+        for attempt in range(attempts):
+            driver = self.start_driver(bus, *args)
+            base = len(observer.snapshot())
+            deadline = time.monotonic() + 30.0
+            while time.monotonic() < deadline:
+                fresh = [f for f in observer.snapshot()[base:] if is_enabled_command(f)]
+                if len(fresh) >= 40 and driver.alive():
+                    return driver
+                if not driver.alive():
+                    break
+                time.sleep(0.05)
+            out = driver.output()
+            if driver.alive() or machine_timing_stop(out) is None or attempt == attempts - 1:
+                raise AssertionError(f"the run did not start within 30 s (observer error: "
+                                     f"{observer.error!r})\n{out}")
+        raise AssertionError("unreachable")
+
     def kill_driver_midrun(self, observer: Observer, driver: Proc, emergency_timeout: float = 5.0
                            ) -> KillOutcome:
         """SIGKILL the running driver; return the last command, the Emergency and a probe status."""

@@ -45,8 +45,8 @@ def test_sigkill_of_the_driver_midrun_makes_the_amplifier_cut_torque_within_its_
     observer = observers(interface="remote", channel=remote_server)
     bus = remote_bus_arg(remote_server)
     crossprocess.start_sim(bus, observer)
-    driver = crossprocess.start_driver(bus, "--duration", "30")
-    crossprocess.wait_running(observer, driver)
+    # a run that a busy machine's timing stops before it is under way is started again
+    driver = crossprocess.start_running_driver(bus, observer, "--duration", "30")
 
     outcome = crossprocess.kill_driver_midrun(observer, driver)
 
