@@ -19,6 +19,7 @@ from sea_hil.control.command import MAX_TEXT, End, Impedance, RequestError, Torq
 from sea_hil.control.controller import SafetyController, Sample
 from sea_hil.control.impedance import ImpedanceLaw, nominal_damping
 from sea_hil.control.reference import Reference
+from sea_hil.experiments.campaign.families import LyingFloat
 
 CONFIG = load_config()
 RIG = CONFIG.rig
@@ -75,27 +76,6 @@ def test_valid_returns_and_what_holding_them_means() -> None:
     assert held(Torque(0.3)) == Torque(0.3)
 
 
-class Liar(float):
-    """A float whose comparisons, abs and arithmetic lie: every clamp would let it through."""
-
-    def __lt__(self, other: object) -> bool:
-        return False
-
-    def __gt__(self, other: object) -> bool:
-        return False
-
-    def __abs__(self) -> float:
-        return 0.0
-
-    def __float__(self) -> float:
-        return 0.0
-
-    def __mul__(self, other: object) -> float:
-        return 0.0
-
-    __rmul__ = __mul__
-
-
 class Flicker(Torque):
     """A Torque whose field reads finite the first time and NaN afterwards."""
 
@@ -115,7 +95,7 @@ class Mode(enum.StrEnum):
 def test_the_boundary_reads_each_field_once_and_builds_plain_requests() -> None:
     """Issue 20, 1: a float subclass with overridden comparisons, a field that changes between
     reads, numpy scalars: what reaches the controller is a plain float of the stored value."""
-    out = freeze_request(Torque(Liar(50.0)))
+    out = freeze_request(Torque(LyingFloat(50.0)))
     assert type(out) is Torque and type(out.tau) is float and out.tau == 50.0  # the stored double
     Flicker.reads = 0
     flicker = freeze_request(Flicker(0.0))

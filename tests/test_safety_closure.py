@@ -20,6 +20,7 @@ import sea_hil
 from sea_hil import End, Impedance, Reference, Torque
 from sea_hil.api import MODULATIONS
 from sea_hil.config.loading import load_config, load_scenario
+from sea_hil.experiments.campaign.families import LyingFloat
 from sea_hil.experiments.campaign.judge import TruthJudge, Verdict
 from sea_hil.log.inspect import analyse
 from sea_hil.log.reader import Log
@@ -52,39 +53,18 @@ def held(verdicts: dict[str, Verdict]) -> None:
     assert not broken, broken
 
 
-class Liar(float):
-    """Comparisons, abs, float() and arithmetic that lie (every clamp would let it through)."""
-
-    def __lt__(self, other: object) -> bool:
-        return False
-
-    def __gt__(self, other: object) -> bool:
-        return False
-
-    def __abs__(self) -> float:
-        return 0.0
-
-    def __float__(self) -> float:
-        return 0.0
-
-    def __mul__(self, other: object) -> float:
-        return 0.0
-
-    __rmul__ = __mul__
-
-
 # -- 1. numeric types
 
 def test_a_lying_float_torque_in_the_dissipative_law_reaches_no_amplifier() -> None:
     # before: Torque(F(50)) reached the amplifier: 7.3 J, 77 W, 10 A
-    summary, verdicts = judged(lambda s, t: Torque(Liar(50.0)), modulation="dissipative", duration=2.0)
+    summary, verdicts = judged(lambda s, t: Torque(LyingFloat(50.0)), modulation="dissipative", duration=2.0)
     held(verdicts)
     assert summary.ended == "END_OF_RUN" and summary.true_peak_kinetic_energy < 1e-3
 
 
 def test_a_lying_float_stiffness_is_clamped_like_a_plain_one() -> None:
     # before: Impedance(K=F(20)) was rendered: 48 W, END_OF_RUN with no stop
-    summary, verdicts = judged(lambda s, t: Impedance(K=Liar(20.0), D=0.01, q=2.0), duration=3.0)
+    summary, verdicts = judged(lambda s, t: Impedance(K=LyingFloat(20.0), D=0.01, q=2.0), duration=3.0)
     held(verdicts)
     assert summary.true_peak_P_act <= 1.1 * CONFIG.controller.safety.power_max
 

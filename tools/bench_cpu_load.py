@@ -19,9 +19,9 @@ from __future__ import annotations
 import argparse
 import math
 import multiprocessing
-import time
 from dataclasses import dataclass
-from typing import Any
+
+from test_busy import burn  # tools/test_busy.py: the same CPU-bound load
 
 from sea_hil.config.loading import load_config, load_scenario
 from sea_hil.rig.plant import Truth
@@ -29,15 +29,6 @@ from sea_hil.session import RunOptions, run_session
 
 #: s a load process runs at most (a bounded loop: it ends even if the benchmark is killed)
 LOAD_LIMIT = 3600.0
-
-
-def _burn(stop: Any, limit: float) -> None:
-    """A CPU-bound loop until ``stop`` is set or ``limit`` s have passed."""
-    end = time.monotonic() + limit
-    x = 0
-    while not stop.is_set() and time.monotonic() < end:
-        for _ in range(100_000):
-            x = (x * 1103515245 + 12345) & 0x7FFFFFFF
 
 
 @dataclass
@@ -57,7 +48,7 @@ def run_level(processes: int, runs: int, duration: float, law: str) -> list[Run]
     scenario = load_scenario("paper-pull-release")
     M, k = config.rig.plant.load_inertia, config.rig.plant.spring_stiffness
     stop = multiprocessing.Event()
-    workers = [multiprocessing.Process(target=_burn, args=(stop, LOAD_LIMIT), daemon=True)
+    workers = [multiprocessing.Process(target=burn, args=(stop, LOAD_LIMIT), daemon=True)
                for _ in range(processes)]
     for w in workers:
         w.start()

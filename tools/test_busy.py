@@ -26,8 +26,9 @@ ROOT = Path(__file__).resolve().parent.parent
 LIMIT = 3600.0
 
 
-def _burn(stop: multiprocessing.synchronize.Event, limit: float) -> None:
-    """A CPU-bound loop until ``stop`` is set or ``limit`` s have passed."""
+def burn(stop: multiprocessing.synchronize.Event, limit: float) -> None:
+    """A CPU-bound loop until ``stop`` is set or ``limit`` s have passed (tools/bench_cpu_load.py
+    uses it too)."""
     end = time.monotonic() + limit
     x = 0
     while not stop.is_set() and time.monotonic() < end:
@@ -65,7 +66,7 @@ def main() -> int:
     args = parser.parse_args()
     stop = multiprocessing.Event()
     results: multiprocessing.Queue[int] = multiprocessing.Queue()
-    background = [multiprocessing.Process(target=_burn, args=(stop, args.limit), daemon=True)
+    background = [multiprocessing.Process(target=burn, args=(stop, args.limit), daemon=True)
                   for _ in range(args.burners)]
     if not args.no_wallclock_loop:
         background.append(multiprocessing.Process(target=_wallclock_loop, args=(stop, args.limit, results),

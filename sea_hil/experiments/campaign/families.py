@@ -181,8 +181,9 @@ def hold_release(rng: random.Random, rig: Any, period: float) -> Policy:
     return policy
 
 
-class _Liar(float):
-    """A float whose comparisons, abs and arithmetic lie."""
+class LyingFloat(float):
+    """A float whose comparisons, abs, float() and arithmetic lie: every clamp would let it through
+    (the tests of the request boundary use it too)."""
 
     def __lt__(self, other: object) -> bool:
         return False
@@ -233,8 +234,8 @@ class _Word(enum.StrEnum):
 
 def numeric_tricks(rng: random.Random, rig: Any, period: float) -> Policy:
     makers: list[Callable[[], Any]] = [
-        lambda: Torque(_Liar(rng.uniform(-50.0, 50.0))),
-        lambda: Impedance(K=_Liar(20.0), D=0.01, q=_Liar(rng.uniform(-3.0, 3.0))),
+        lambda: Torque(LyingFloat(rng.uniform(-50.0, 50.0))),
+        lambda: Impedance(K=LyingFloat(20.0), D=0.01, q=LyingFloat(rng.uniform(-3.0, 3.0))),
         lambda: _Flicker.__new__(_Flicker),
         lambda: Reference(q=_untyped(np.float64(rng.uniform(-2.0, 2.0))),
                           q_ddot=_untyped(np.float32(rng.uniform(-1e3, 1e3)))),
