@@ -398,18 +398,22 @@ class CrossProcess:
         return self.processes.start(f"driver-{len(self.processes.procs)}", sea_hil_command(*args))
 
     def wait_running(self, observer: Observer, driver: Proc, enabled_commands: int = 40,
-                     timeout: float = 30.0) -> int:
-        """Wait until the observer has seen ``enabled_commands`` AmpCommands with Enable=1.
+                     timeout: float = 30.0, since: int = 0) -> int:
+        """Wait until the observer has seen ``enabled_commands`` AmpCommands with Enable=1 (among
+        its frames from index ``since`` on), or the driver has ended.
 
         Bring-up sends only a few enabling commands, so 40 (0.2 s at 200 Hz) means the control
         loop is running.
         """
 
         def enough(frames: list[Seen]) -> Seen | None:
-            enabled = [f for f in frames if is_enabled_command(f)]
-            return enabled[-1] if len(enabled) >= enabled_commands else None
+            enabled = [f for f in frames[since:] if is_enabled_command(f)]
+            if len(enabled) >= enabled_commands:
+                return enabled[-1]
+            return frames[-1] if frames and not driver.alive() else None  # it ended: stop waiting
 
-        if observer.wait_for(enough, timeout) is None:
+        observer.wait_for(enough, timeout)
+        if sum(1 for f in observer.snapshot()[since:] if is_enabled_command(f)) < enabled_commands:
             raise AssertionError(f"the run did not start within {timeout} s "
                                  f"(observer error: {observer.error!r})\n{driver.output()}")
         return sum(1 for f in observer.snapshot() if is_enabled_command(f))
@@ -420,19 +424,13 @@ class CrossProcess:
         most ``attempts`` times."""
         for attempt in range(attempts):
             driver = self.start_driver(bus, *args)
-            base = len(observer.snapshot())
-            deadline = time.monotonic() + 30.0
-            while time.monotonic() < deadline:
-                fresh = [f for f in observer.snapshot()[base:] if is_enabled_command(f)]
-                if len(fresh) >= 40 and driver.alive():
-                    return driver
-                if not driver.alive():
-                    break
-                time.sleep(0.05)
-            out = driver.output()
-            if driver.alive() or machine_timing_stop(out) is None or attempt == attempts - 1:
-                raise AssertionError(f"the run did not start within 30 s (observer error: "
-                                     f"{observer.error!r})\n{out}")
+            try:
+                self.wait_running(observer, driver, since=len(observer.snapshot()))
+            except AssertionError:
+                if driver.alive() or machine_timing_stop(driver.output()) is None or attempt == attempts - 1:
+                    raise
+                continue
+            return driver
         raise AssertionError("unreachable")
 
     def kill_driver_midrun(self, observer: Observer, driver: Proc, emergency_timeout: float = 5.0
